@@ -1,0 +1,95 @@
+#!/usr/bin/env bash
+# sarco_gui set-up: one script behind the README's two commands.
+#
+#   bash installer/setup.sh app   [ARGS...]  install everything, then launch `sarco-gui --sim ARGS...`
+#   bash installer/setup.sh test  [ARGS...]  install everything, then run the whole test suite (pytest ARGS...)
+#   bash installer/setup.sh install          install everything and stop
+#
+# "Everything" is: the Debian/Ubuntu system libraries that Qt, open3d and pyrealsense2 load at run
+# time (apt-get, as root or through sudo), a virtual environment in .venv (override with SARCO_VENV),
+# and this package with its test and benchmark extras. Re-running is cheap: system packages that are
+# present are not reinstalled and pip is skipped while pyproject.toml is unchanged.
+set -euo pipefail
+
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$here"
+mode=${1:-}
+[ $# -gt 0 ] && shift
+
+die() { echo "setup: error: $*" >&2; exit 1; }
+say() { echo "setup: $*" >&2; }
+
+case "$mode" in
+  app|test|install) ;;
+  *) echo "usage: bash installer/setup.sh app|test|install [ARGS...]" >&2; exit 2 ;;
+esac
+
+# --- Python -----------------------------------------------------------------------------------
+PY=${PYTHON:-python3}
+command -v "$PY" >/dev/null 2>&1 || die "python3 not found: install Python 3.11 (apt-get install -y python3 python3-venv)"
+"$PY" - <<'EOF' || die "Python 3.11 or 3.12 is required (found $("$PY" --version 2>&1)); set PYTHON=/path/to/python3.11"
+import sys
+sys.exit(0 if (3, 11) <= sys.version_info[:2] <= (3, 12) else 1)
+EOF
+
+# --- System packages --------------------------------------------------------------------------
+# Runtime: libusb for pyrealsense2 and open3d; GL/EGL, fontconfig, dbus, xkbcommon and the xcb set
+# for Qt's xcb platform plugin. Test: Xvfb and Mesa for the OpenGL views.
+runtime_pkgs=(libusb-1.0-0 libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
+  libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-randr0
+  libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libx11-xcb1)
+test_pkgs=(xvfb xauth libgl1-mesa-dri)
+if ! "$PY" -c "import ensurepip, venv" >/dev/null 2>&1; then
+  runtime_pkgs+=(python3-venv)
+fi
+want=("${runtime_pkgs[@]}")
+[ "$mode" = test ] && want+=("${test_pkgs[@]}")
+
+if command -v dpkg-query >/dev/null 2>&1; then
+  missing=()
+  for p in "${want[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    if [ "$(id -u)" -eq 0 ]; then sudo_cmd=(); elif command -v sudo >/dev/null 2>&1; then sudo_cmd=(sudo); else
+      die "missing system packages; as root run: apt-get install -y ${missing[*]}"
+    fi
+    say "installing system packages: ${missing[*]}"
+    export DEBIAN_FRONTEND=noninteractive
+    "${sudo_cmd[@]}" apt-get update -qq >/dev/null || die "apt-get update failed; install by hand: apt-get install -y ${missing[*]}"
+    "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null \
+      || die "apt-get could not install: ${missing[*]}"
+  fi
+else
+  say "not a Debian/Ubuntu system: make sure these (or your distribution's equivalents) are installed: ${want[*]}"
+fi
+
+# --- Virtual environment and the package --------------------------------------------------------
+VENV=${SARCO_VENV:-$here/.venv}
+if [ ! -x "$VENV/bin/python" ]; then
+  say "creating virtual environment $VENV"
+  "$PY" -m venv "$VENV" || die "could not create $VENV (on Debian: apt-get install -y python3-venv)"
+fi
+stamp="$VENV/.sarco-installed"
+digest=$(cat pyproject.toml | sha256sum | cut -d' ' -f1)
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
+  say "installing sarco_gui and its dependencies into $VENV (first time: about a minute)"
+  # (pip's own warnings about unreachable extra index locations are filtered out)
+  "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | { grep -v "^WARNING: Location" || true; } >&2
+  "$VENV/bin/python" -m pip install -q -e ".[test,bench]" 2>&1 | { grep -v "^WARNING: Location" || true; } >&2 \
+    || die "pip install failed (see above)"
+  echo "$digest" > "$stamp"
+fi
+
+case "$mode" in
+  install)
+    say "installed: $VENV/bin/sarco-gui and $VENV/bin/sarco" ;;
+  app)
+    if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ -z "${QT_QPA_PLATFORM:-}" ]; then
+      die "no display: run this from a desktop session, or under Xvfb: xvfb-run -a bash installer/setup.sh app"
+    fi
+    exec "$VENV/bin/sarco-gui" --sim "$@" ;;
+  test)
+    export QT_QPA_PLATFORM=${QT_QPA_PLATFORM:-offscreen}
+    exec "$VENV/bin/python" -m pytest "$@" ;;
+esac

@@ -1,0 +1,56 @@
+"""Application composition without Qt: command-line options of ``sarco-gui`` and where things go.
+
+Kept outside ``gui/`` so the options and defaults are testable (and reusable by the CLI) without a
+display; ``sarco_gui.gui.main`` turns them into windows.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+import platformdirs
+
+from sarco_gui import __version__
+
+__all__ = ["GuiOptions", "default_sessions_dir", "parse_gui_args"]
+
+
+def default_sessions_dir() -> Path:
+    """Where sessions go unless the settings or ``--sessions-dir`` say otherwise."""
+    return Path(platformdirs.user_data_dir("sarco_gui", appauthor=False)) / "sessions"
+
+
+@dataclass(frozen=True)
+class GuiOptions:
+    sim: bool
+    sessions_dir: Path
+    config: Path | None
+    screenshot: Path | None
+    autostart: bool
+    quit_when_done: bool
+
+
+def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
+    p = argparse.ArgumentParser(prog="sarco-gui", description="sarco_gui desktop application: "
+                                "robotic ultrasound scanning for sarcopenia screening.")
+    p.add_argument("--version", action="version", version=f"sarco-gui {__version__}")
+    dev = p.add_mutually_exclusive_group()
+    dev.add_argument("--sim", dest="sim", action="store_true", default=True,
+                     help="use the simulated device (the default)")
+    dev.add_argument("--real", dest="sim", action="store_false",
+                     help="use the real device as configured")
+    p.add_argument("--sessions-dir", type=Path, default=None, metavar="DIR",
+                   help=f"where sessions are saved (default {default_sessions_dir()})")
+    p.add_argument("--config", type=Path, default=None, metavar="FILE",
+                   help="TOML configuration file overriding the defaults")
+    p.add_argument("--screenshot", type=Path, default=None, metavar="FILE",
+                   help="save a PNG of the main window (at the end with --quit-when-done)")
+    p.add_argument("--autostart", action="store_true", help="start a scan at once")
+    p.add_argument("--quit-when-done", action="store_true",
+                   help="quit when the scan ends (or at once if none was started)")
+    a = p.parse_args(argv)
+    return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir or default_sessions_dir(),
+                      config=a.config, screenshot=a.screenshot, autostart=a.autostart,
+                      quit_when_done=a.quit_when_done)

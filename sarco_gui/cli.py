@@ -1,0 +1,139 @@
+"""``sarco``: the headless command line.
+
+    sarco fit FILE [--arcs M] [--method pratt|geometric|paper] [--robust] [--json]
+
+Errors a user can fix (bad file, bad points) exit with status 2 and one line on stderr,
+``sarco: error: FILE: what is wrong``; the traceback of an unexpected error goes to the log file,
+never to the terminal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+from sarco_gui import __version__
+from sarco_gui.errors import SarcoError
+
+log = logging.getLogger("sarco")
+
+EXIT_USAGE = 2
+EXIT_INTERNAL = 70  # EX_SOFTWARE
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that prints its one-line error without the usage block, exit status 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"sarco: error: {message} (see 'sarco {self._sub()} --help')\n")
+
+    def _sub(self) -> str:
+        parts = self.prog.split()
+        return parts[1] if len(parts) > 1 else ""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="sarco", description="sarco_gui command line: robotic ultrasound "
+                     "scanning for sarcopenia screening, without the GUI.")
+    parser.add_argument("--version", action="version", version=f"sarco {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    fit = sub.add_parser("fit", help="fit a circle and piecewise arcs to a 2D point file",
+                         description="Fit Pratt's algebraic circle and M geometric arcs (the "
+                         "paper's enhanced piecewise arc fit) to points read from FILE.")
+    fit.add_argument("file", metavar="FILE", type=Path,
+                     help="CSV (x, y[, z]; header optional), NPY ((N,2) or (N,3)) or PLY "
+                          "(robot-frame x, y are used); lengths in mm")
+    fit.add_argument("--arcs", type=int, default=2, metavar="M",
+                     help="number of arcs M (default 2, as in the paper)")
+    fit.add_argument("--method", choices=("pratt", "geometric", "paper"), default="geometric",
+                     help="how each arc is fitted (default geometric: Levenberg–Marquardt)")
+    fit.add_argument("--robust", action="store_true",
+                     help="find, exclude and report outlier points")
+    fit.add_argument("--outlier-sigma", type=float, default=3.5, metavar="K",
+                     help="with --robust: reject points beyond K robust SDs (default 3.5)")
+    fit.add_argument("--json", action="store_true", help="print one JSON object")
+    fit.set_defaults(func=cmd_fit)
+    return parser
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from sarco_gui.core.fitting import fit_arcs  # noqa: PLC0415 - keep --help fast
+    from sarco_gui.store.pointfiles import read_points  # noqa: PLC0415
+
+    pts = read_points(args.file)
+    t0 = time.perf_counter()
+    res = fit_arcs(pts[:, :2], n_arcs=args.arcs, robust=args.robust, method=args.method,
+                   outlier_sigma=args.outlier_sigma)
+    out = res.to_dict()  # computes the error measures: part of the fit's cost
+    out["elapsed_ms"] = (time.perf_counter() - t0) * 1e3
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(format_fit_table(args.file, out))
+    return 0
+
+
+def format_fit_table(path: Path, out: dict) -> str:
+    """The readable table of ``sarco fit``."""
+    head = (f"{path}: {out['n_points']} points, {len(out['arcs'])} arc(s), "
+            f"method {out['method']}")
+    cols = f"{'':<10}{'cx [mm]':>10}{'cy [mm]':>10}{'r [mm]':>10}{'from [°]':>10}" \
+           f"{'to [°]':>9}{'points':>8}{'RMS [mm]':>10}{'±r [mm]':>9}"
+    alg = out["algebraic"]
+    lines = [head, "", cols,
+             f"{'algebraic':<10}{alg['cx']:>10.3f}{alg['cy']:>10.3f}{alg['r']:>10.3f}"]
+    for i, a in enumerate(out["arcs"], 1):
+        lines.append(f"{'arc ' + str(i):<10}{a['cx']:>10.3f}{a['cy']:>10.3f}{a['r']:>10.3f}"
+                     f"{a['start_deg']:>10.1f}{a['end_deg']:>9.1f}{a['n_points']:>8d}"
+                     f"{a['rms_mm']:>10.3f}{a['se_r']:>9.3f}")
+    lines += ["",
+              f"RMS distance {out['rms_error_mm']:.3f} mm · max {out['max_error_mm']:.3f} mm · "
+              f"total error (paper Eq. 1) {out['total_error_mm']:.2f} mm · "
+              f"paper's average (total/MN) {out['paper_average_error_mm']:.4f} mm"]
+    n_out = len(out["outliers"])
+    if n_out:
+        shown = ", ".join(str(i) for i in out["outliers"][:12]) + (", …" if n_out > 12 else "")
+        lines.append(f"outliers: {n_out} (rows {shown})")
+    lines.append(f"fitted in {out['elapsed_ms']:.1f} ms")
+    return "\n".join(lines)
+
+
+def _log_file() -> Path:
+    import platformdirs  # noqa: PLC0415
+
+    d = Path(platformdirs.user_log_dir("sarco_gui", appauthor=False))
+    d.mkdir(parents=True, exist_ok=True)
+    return d / "sarco.log"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SarcoError as exc:
+        where = f"{args.file}: " if getattr(args, "file", None) else ""
+        print(f"sarco: error: {where}{exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("sarco: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback to users
+        try:
+            path = _log_file()
+            logging.basicConfig(filename=path, level=logging.INFO)
+            log.exception("unexpected error in %s", argv if argv is not None else sys.argv)
+            hint = f" (details in {path})"
+        except OSError:
+            hint = ""
+        print(f"sarco: internal error: {type(exc).__name__}: {exc}{hint}", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""The one documented configuration, with units in every name.
+
+Numbers from the paper (capture angles, set point, step, arcs) and from the hardware (limits,
+hand-eye calibration) live here, not as literals scattered through the code. A TOML file can
+override any of them::
+
+    [capture]
+    angles_deg = [-40, -30, -20, -10, 0, 10, 20, 30]
+    band_half_width_mm = 1.0
+
+    [fit]
+    n_arcs = 2
+    robust = true
+
+    [hand_eye]
+    translation_mm = [0, 380, 40]
+
+Unknown sections or keys and values of the wrong type are errors (:class:`ConfigError`) that name
+the file, the key and what was expected, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sarco_gui.core.frames import HandEye
+from sarco_gui.errors import ConfigError
+
+__all__ = ["CaptureConfig", "Config", "FitConfig", "load_config"]
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    """The 8-point eye-in-hand capture (paper Figure 2) and the point-cloud pipeline."""
+
+    angles_deg: tuple[float, ...] = (-40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
+    band_half_width_mm: float = 1.0  # keep points within this distance of the scan plane z
+    depth_min_mm: float = 280.0  # D435i minimum depth at 1280 × 720
+    depth_max_mm: float = 1000.0  # anything farther is the room, not the thigh
+    max_radius_mm: float = 200.0  # farther from the arch centre is the arch or the bed
+    voxel_mm: float = 0.5  # down-sampling of the band before fitting (0 = off)
+
+    def __post_init__(self) -> None:
+        if len(self.angles_deg) < 1:
+            raise ConfigError("capture.angles_deg: at least one capture angle is needed")
+        _positive(self, "band_half_width_mm", "depth_max_mm", "max_radius_mm")
+        if not 0 <= self.depth_min_mm < self.depth_max_mm:
+            raise ConfigError("capture: need 0 ≤ depth_min_mm < depth_max_mm")
+        if self.voxel_mm < 0:
+            raise ConfigError("capture.voxel_mm must be ≥ 0")
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """The enhanced piecewise arc fit and the checks on its result before any contact."""
+
+    n_arcs: int = 2
+    method: str = "geometric"
+    robust: bool = True
+    outlier_sigma: float = 3.5
+    min_radius_mm: float = 40.0
+    max_radius_mm: float = 120.0
+    max_rms_mm: float = 3.0
+    min_points: int = 200
+
+    def __post_init__(self) -> None:
+        if self.n_arcs < 1:
+            raise ConfigError("fit.n_arcs must be ≥ 1")
+        if self.method not in ("pratt", "geometric", "paper"):
+            raise ConfigError(f"fit.method must be pratt, geometric or paper, got {self.method!r}")
+        _positive(self, "outlier_sigma", "min_radius_mm", "max_radius_mm", "max_rms_mm")
+        if self.min_radius_mm >= self.max_radius_mm:
+            raise ConfigError("fit: need min_radius_mm < max_radius_mm")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything configurable, grouped by section."""
+
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
+    fit: FitConfig = field(default_factory=FitConfig)
+    hand_eye: HandEye = field(default_factory=HandEye)
+
+
+def _positive(obj, *names: str) -> None:
+    section = type(obj).__name__.replace("Config", "").lower()
+    for n in names:
+        if not getattr(obj, n) > 0:
+            raise ConfigError(f"{section}.{n} must be > 0, got {getattr(obj, n)}")
+
+
+def _coerce(value, typ, where: str):
+    """Check a TOML value against a dataclass field type (float, int, bool, str, tuples)."""
+    origin = typing.get_origin(typ)
+    if origin is tuple:
+        args = typing.get_args(typ)
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        pairs = enumerate(zip(value, args, strict=True))
+        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in pairs)
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected a whole number, got {value!r}")
+        return value
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected text, got {value!r}")
+        return value
+    raise ConfigError(f"{where}: unsupported setting type")  # pragma: no cover
+
+
+def _build(cls, table: dict, where: str):
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise ConfigError(f"{where}: unknown setting {unknown[0]!r} "
+                          f"(known: {', '.join(sorted(names))})")
+    kwargs = {}
+    for name, value in table.items():
+        typ = hints[name]
+        if dataclasses.is_dataclass(typ):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}.{name}: expected a [section]")
+            kwargs[name] = _build(typ, value, f"{where}.{name}")
+        else:
+            kwargs[name] = _coerce(value, typ, f"{where}.{name}")
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def load_config(path: str | os.PathLike | None = None) -> Config:
+    """Defaults, overridden by a TOML file when one is given.
+
+    Raises
+    ------
+    ConfigError
+        Unreadable file, TOML syntax error, unknown key, wrong type or value out of range; the
+        message starts with the file name.
+    """
+    if path is None:
+        return Config()
+    p = Path(path)
+    try:
+        table = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{p}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    cfg = _build(Config, table, str(p))
+    return cfg

@@ -1,0 +1,40 @@
+"""Typed errors. Each carries a message a clinician or engineer can read on one line.
+
+The CLI and GUI show ``str(error)``; the log keeps the traceback.
+"""
+
+
+class SarcoError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class FitError(SarcoError, ValueError):
+    """Circle or arc fitting cannot give a meaningful answer for these points."""
+
+
+class EmptyBandError(FitError):
+    """No point of the captured clouds lies in the band around the scan plane."""
+
+
+class CloudError(SarcoError, ValueError):
+    """A point cloud has the wrong shape or type."""
+
+
+class InputFileError(SarcoError, ValueError):
+    """A file given by the user cannot be read or has the wrong content."""
+
+
+class ConfigError(SarcoError, ValueError):
+    """A configuration value is missing, of the wrong type or out of range."""
+
+
+class DeviceError(SarcoError):
+    """A device could not be opened, or stopped answering."""
+
+
+class ProtocolError(DeviceError):
+    """Bytes from a device do not follow its protocol (corrupt, truncated, out of sequence)."""
+
+
+class SessionFormatError(SarcoError):
+    """A session folder on disk is damaged or of an unknown format."""

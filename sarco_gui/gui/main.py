@@ -1,0 +1,43 @@
+"""``sarco-gui``: the desktop application's entry point."""
+
+from __future__ import annotations
+
+import sys
+
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QApplication, QMessageBox
+
+from sarco_gui.app import parse_gui_args
+from sarco_gui.config import load_config
+from sarco_gui.errors import SarcoError
+from sarco_gui.gui.windows.main_window import MainWindow
+
+
+def main(argv: list[str] | None = None) -> int:
+    opts = parse_gui_args(sys.argv[1:] if argv is None else argv)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    app.setApplicationName("sarco_gui")
+    app.setOrganizationName("sarco_gui")
+    try:
+        config = load_config(opts.config)
+    except SarcoError as exc:
+        print(f"sarco-gui: error: {exc}", file=sys.stderr)
+        if not opts.quit_when_done and app.platformName() != "offscreen":  # someone to read it
+            QMessageBox.critical(None, "sarco_gui: configuration", str(exc))
+        return 2
+    win = MainWindow(config, opts)
+    win.show()
+    if opts.quit_when_done:
+        def finish() -> None:
+            if opts.screenshot:
+                win.save_screenshot(opts.screenshot)
+            app.quit()
+
+        QTimer.singleShot(300, finish)
+    elif opts.screenshot:
+        QTimer.singleShot(300, lambda: win.save_screenshot(opts.screenshot))
+    return app.exec()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,61 @@
+"""The layering of docs/architecture.md, checked: nothing outside sarco_gui/gui imports Qt, and
+the geometry core needs numpy and scipy only."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "sarco_gui"
+QT = ("PySide6", "shiboken6", "pyqtgraph", "PyQt5", "PyQt6", "OpenGL")
+
+
+def _imports(path: Path):
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    for node in ast.walk(tree):  # every import, module level or inside functions
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            yield node.module
+
+
+def test_import_linter_contracts_are_kept():
+    exe = Path(sys.executable).with_name("lint-imports")
+    r = subprocess.run([str(exe), "--no-cache"], cwd=PKG.parent, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 kept, 0 broken" in r.stdout
+
+
+def test_no_qt_outside_gui_by_ast():
+    """A second, independent check that also sees imports the linter might not resolve."""
+    offenders = []
+    for f in PKG.rglob("*.py"):
+        if "gui" in f.relative_to(PKG).parts[:1]:
+            continue
+        offenders += [f"{f.relative_to(PKG)}: {m}" for m in _imports(f)
+                      if m.split(".")[0] in QT]
+    assert offenders == []
+
+
+def test_core_imports_only_numpy_scipy_and_itself():
+    allowed = {"numpy", "scipy", "sarco_gui", "__future__", "dataclasses", "functools",
+               "collections", "typing", "math"}
+    bad = [f"{f.name}: {m}" for f in (PKG / "core").rglob("*.py") for m in _imports(f)
+           if m.split(".")[0] not in allowed
+           or (m.startswith("sarco_gui.") and not m.startswith(("sarco_gui.core",
+                                                                 "sarco_gui.errors")))]
+    assert bad == []
+
+
+def test_the_ast_check_would_catch_a_violation(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("def f():\n    from PySide6.QtCore import QTimer\n")
+    assert list(_imports(f)) == ["PySide6.QtCore"]
+
+
+def test_ruff_lint_is_clean():
+    exe = Path(sys.executable).with_name("ruff")
+    r = subprocess.run([str(exe), "check", "sarco_gui", "tests", "benchmarks"], cwd=PKG.parent,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr

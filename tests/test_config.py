@@ -1,0 +1,47 @@
+import pytest
+
+from sarco_gui.config import Config, load_config
+from sarco_gui.errors import ConfigError
+
+
+def test_defaults_are_the_papers():
+    c = load_config(None)
+    assert c.capture.angles_deg == (-40, -30, -20, -10, 0, 10, 20, 30)
+    assert c.fit.n_arcs == 2
+    assert c == Config()
+
+
+def test_toml_overrides(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[capture]\nangles_deg = [-20, 0, 20]\nband_half_width_mm = 2\n"
+                 "[fit]\nn_arcs = 3\nrobust = false\n"
+                 "[hand_eye]\ntranslation_mm = [1, 400, 30]\n")
+    c = load_config(f)
+    assert c.capture.angles_deg == (-20.0, 0.0, 20.0) and c.capture.band_half_width_mm == 2.0
+    assert c.fit.n_arcs == 3 and c.fit.robust is False
+    assert c.hand_eye.translation_mm == (1.0, 400.0, 30.0)
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[capture]\nangels_deg = [1]\n", "unknown setting 'angels_deg'"),
+    ("[captur]\n", "unknown setting 'captur'"),
+    ("[fit]\nn_arcs = 'two'\n", "fit.n_arcs: expected a whole number"),
+    ("[fit]\nn_arcs = 0\n", "n_arcs must be ≥ 1"),
+    ("[fit]\nrobust = 1\n", "expected true or false"),
+    ("[capture]\nband_half_width_mm = -1\n", "band_half_width_mm must be > 0"),
+    ("[hand_eye]\ntranslation_mm = [1, 2]\n", "expected 3 values"),
+    ("[hand_eye]\nrotation = [[1,0,0],[0,1,0],[0,0,-1]]\n", "not a proper rotation"),
+    ("[fit\n", "c.toml"),
+])
+def test_bad_config_is_one_clear_error(tmp_path, text, message):
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_config(f)
+    assert message in str(e.value) and str(f) in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_missing_config_file(tmp_path):
+    with pytest.raises(ConfigError, match="No such file"):
+        load_config(tmp_path / "nope.toml")
