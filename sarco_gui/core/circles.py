@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from sarco_gui.errors import FitError
@@ -74,7 +76,7 @@ class Moments:
 def centred_moments(xy: np.ndarray) -> Moments:
     """Second to fourth moments of (2, n) points about their centroid, in one blocked pass."""
     n = xy.shape[1]
-    mean = xy.mean(axis=1)
+    mean = xy.sum(axis=1) * (1.0 / n)
     W = np.empty((3, min(n, _BLOCK)))
     S = np.zeros((3, 3))
     for s in _blocks(n):
@@ -82,7 +84,7 @@ def centred_moments(xy: np.ndarray) -> Moments:
         np.subtract(xy[:, s], mean[:, None], out=w[:2])
         np.einsum("ij,ij->j", w[:2], w[:2], out=w[2])
         S += w @ w.T
-    S /= n
+    S *= 1.0 / n
     return Moments(mean, S[:2, :2].copy(), S[:2, 2].copy(), float(S[2, 2]))
 
 
@@ -95,10 +97,11 @@ def _pratt_newton(m: Moments) -> tuple[float, float, float] | None:
     Returns None when Newton does not settle on a non-negative root (then the caller solves the
     full eigenproblem).
     """
+    # Python floats: a dozen scalar steps cost less than numpy scalar arithmetic would.
     s2 = m.mean_sq
-    s = np.sqrt(s2)
-    (cxx, cxy), (_, cyy) = m.cov / s2
-    mxz, myz = m.dz / (s2 * s)
+    s = s2**0.5
+    (cxx, cxy), (_, cyy) = (m.cov / s2).tolist()
+    mxz, myz = (m.dz / (s2 * s)).tolist()
     mzz = m.zz / (s2 * s2)
     det_c = cxx * cyy - cxy * cxy
     eta = 0.0
@@ -124,9 +127,10 @@ def _pratt_newton(m: Moments) -> tuple[float, float, float] | None:
     ux = 0.5 * (a22 * mxz - a12 * myz) / det
     uy = 0.5 * (a11 * myz - a12 * mxz) / det
     r2 = ux * ux + uy * uy + 1 + 2 * eta
-    if not np.isfinite(r2) or r2 <= 0:
+    if not r2 > 0 or r2 == float("inf"):
         return None
-    return float(m.mean[0] + s * ux), float(m.mean[1] + s * uy), float(s * np.sqrt(r2))
+    mx, my = m.mean.tolist()
+    return mx + s * ux, my + s * uy, s * r2**0.5
 
 
 def _pratt_eig(m: Moments) -> tuple[float, float, float]:
@@ -184,19 +188,18 @@ class GeometricResult:
     converged: bool
 
 
-def normal_equations(xy: np.ndarray, cx: float, cy: float, r: float):
+def normal_equations(xy: np.ndarray, cx: float, cy: float, r: float, work=None):
     """Cost Σd², JᵀJ and Jᵀd for the residuals d_i = |P_i − (cx, cy)| − r of (2, n) points.
 
     The Jacobian row of d_i with respect to (cx, cy, r) is −(u_i, v_i, 1), where (u_i, v_i) is
     the unit vector from the centre to P_i; W below holds (u, v, 1) for a block, so JᵀJ = W Wᵀ.
-    Call it under ``np.errstate(divide="ignore", invalid="ignore")``: a point exactly at the
-    centre raises :class:`PointAtCentre` after the pass.
+    ``work`` is an optional buffer from :func:`workspace`, reused across calls. Call it under
+    ``np.errstate(divide="ignore", invalid="ignore")``: a point exactly at the centre raises
+    :class:`PointAtCentre` after the pass.
     """
     n = xy.shape[1]
+    W, rho_buf = workspace(n) if work is None else work
     c = np.array([[cx], [cy]])
-    W = np.empty((3, min(n, _BLOCK)))
-    W[2] = 1.0
-    rho_buf = np.empty(W.shape[1])
     JTJ = np.zeros((3, 3))
     g = np.zeros(3)
     dd = 0.0
@@ -204,17 +207,24 @@ def normal_equations(xy: np.ndarray, cx: float, cy: float, r: float):
         m = s.stop - s.start
         w, rho = W[:, :m], rho_buf[:m]
         np.subtract(xy[:, s], c, out=w[:2])
-        np.einsum("ij,ij->j", w[:2], w[:2], out=rho)
+        np.multiply(w[0], w[0], out=rho)
+        rho += w[1] * w[1]
         np.sqrt(rho, out=rho)
         np.divide(w[:2], rho, out=w[:2])
         rho -= r  # now the residuals d
         JTJ += w @ w.T
         g += w @ rho
-        dd += rho @ rho
-    if not np.isfinite(dd + JTJ.sum()):
-        # A point exactly at the centre has no direction (0/0): give it none.
+        dd += float(rho @ rho)
+    if not math.isfinite(JTJ[0, 0]):  # 0/0 for a point exactly at the centre
         raise PointAtCentre("a point lies exactly at the circle centre")
-    return float(dd), JTJ, -g
+    return dd, JTJ, -g
+
+
+def workspace(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Buffers for :func:`normal_equations`: (3, block) with a row of ones, and (block,)."""
+    W = np.empty((3, min(n, _BLOCK)))
+    W[2] = 1.0
+    return W, np.empty(W.shape[1])
 
 
 class PointAtCentre(ArithmeticError):
@@ -227,24 +237,24 @@ def _solve_spd3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     Written out because numpy's general solver costs more in call overhead than the whole
     factorisation; Cholesky is backward stable for SPD matrices.
     """
-    a00, a01, a02 = A[0]
-    a11, a12, a22 = A[1, 1], A[1, 2], A[2, 2]
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A.tolist()
     if a00 <= 0:
         raise np.linalg.LinAlgError("not positive definite")
-    l00 = np.sqrt(a00)
+    l00 = math.sqrt(a00)
     l10, l20 = a01 / l00, a02 / l00
     t = a11 - l10 * l10
     if t <= 0:
         raise np.linalg.LinAlgError("not positive definite")
-    l11 = np.sqrt(t)
+    l11 = math.sqrt(t)
     l21 = (a12 - l20 * l10) / l11
     t = a22 - l20 * l20 - l21 * l21
     if t <= 0:
         raise np.linalg.LinAlgError("not positive definite")
-    l22 = np.sqrt(t)
-    y0 = b[0] / l00
-    y1 = (b[1] - l10 * y0) / l11
-    y2 = (b[2] - l20 * y0 - l21 * y1) / l22
+    l22 = math.sqrt(t)
+    b0, b1, b2 = b.tolist()
+    y0 = b0 / l00
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
     x2 = y2 / l22
     x1 = (y1 - l21 * x2) / l11
     x0 = (y0 - l10 * x1 - l20 * x2) / l00
@@ -271,15 +281,18 @@ def levenberg_marquardt(xy: np.ndarray, start: tuple[float, float, float], *,
         ``xtol · r``, which keeps the result invariant to translation and scaling.
     """
     p = np.array(start, dtype=float)
+    work = workspace(xy.shape[1])
     with np.errstate(divide="ignore", invalid="ignore"):
-        cost, JTJ, JTd = normal_equations(xy, *p)
+        cost, JTJ, JTd = normal_equations(xy, *p, work)
         lam, converged, it, last = 1e-6, False, 0, None
         for it in range(1, max_iter + 1):  # noqa: B007 - it is reported
+            A = JTJ.copy()
+            A.flat[::4] *= 1.0 + lam  # Marquardt's scaling of the diagonal
             try:
-                step = -_solve_spd3(JTJ + np.diag(np.diag(JTJ) * lam), JTd)
+                step = -_solve_spd3(A, JTd)
             except np.linalg.LinAlgError as exc:
                 raise FitError("geometric fit failed: singular normal equations") from exc
-            size = float(np.sqrt(step @ step))
+            size = math.sqrt(step @ step)
             tol = xtol * abs(p[2])  # relative to the radius: invariant to shifts and scale
             left = size
             if last is not None and size < last:
@@ -289,7 +302,7 @@ def levenberg_marquardt(xy: np.ndarray, start: tuple[float, float, float], *,
                 p += step  # the remaining step is negligible: take it without another pass
                 converged = True
                 break
-            t_cost, t_JTJ, t_JTd = normal_equations(xy, *(p + step))
+            t_cost, t_JTJ, t_JTd = normal_equations(xy, *(p + step), work)
             if t_cost <= cost:
                 p, cost, JTJ, JTd, last = p + step, t_cost, t_JTJ, t_JTd, size
                 lam = max(lam / 10.0, 1e-12)

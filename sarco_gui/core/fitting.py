@@ -34,6 +34,7 @@ Angles (``start_deg``, ``end_deg``) follow the arc axis θ: about the arc's cent
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -228,10 +229,12 @@ def as_xy(points) -> np.ndarray:
 
 def _check_spread(m: circles.Moments, n: int) -> None:
     """Raise FitError when the points coincide or lie on a line."""
-    lam = np.linalg.eigvalsh(m.cov)
-    if lam[1] <= 0 or np.sqrt(lam[1]) <= 1e-12 * (1.0 + np.abs(m.mean).max()):
+    (a, b), (_, c) = m.cov.tolist()
+    half_gap = math.hypot((a - c) / 2, b)  # eigenvalues of [[a, b], [b, c]]: mid ± half_gap
+    big, small = (a + c) / 2 + half_gap, (a + c) / 2 - half_gap
+    if big <= 0 or math.sqrt(big) <= 1e-12 * (1.0 + np.abs(m.mean).max()):
         raise FitError(f"all {n} points coincide at ({m.mean[0]:g}, {m.mean[1]:g})")
-    if lam[0] <= (_COLLINEAR_RATIO**2) * lam[1]:
+    if small <= (_COLLINEAR_RATIO**2) * big:
         raise FitError(f"the {n} points are collinear: no finite circle passes through them")
 
 

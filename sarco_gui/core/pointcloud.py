@@ -86,6 +86,23 @@ def _valid_depth(p: np.ndarray, depth_range_mm: tuple[float, float]) -> np.ndarr
     return (d >= depth_range_mm[0]) & (d <= depth_range_mm[1])  # NaN compares False
 
 
+def _band_rows(p: np.ndarray, T: np.ndarray, z0: float, half: float, buffers: dict):
+    """Rows of p whose robot z (third row of T applied to p) is within ``half`` of ``z0``.
+
+    Works in buffers reused across the clouds of one call: fresh multi-megabyte temporaries
+    per cloud cost more in page faults than the arithmetic. NaN rows compare False and drop out.
+    """
+    key = (len(p), p.dtype)
+    if buffers.get("key") != key:
+        buffers.update(key=key, z=np.empty(len(p), p.dtype), keep=np.empty(len(p), bool))
+    z, keep = buffers["z"], buffers["keep"]
+    np.matmul(p, T[2, :3].astype(p.dtype), out=z)
+    z -= p.dtype.type(z0 - T[2, 3])
+    np.abs(z, out=z)
+    np.less_equal(z, half, out=keep)
+    return np.flatnonzero(keep)
+
+
 def to_reference_frame(captures: Sequence[Capture], hand_eye: HandEye, reference_deg: float = 0.0,
                        depth_range_mm: tuple[float, float] = (100.0, 3000.0)) -> list[np.ndarray]:
     """Each capture's valid points in the camera frame at ``reference_deg`` (the paper's step 1)."""
@@ -157,14 +174,14 @@ def scan_plane_points(captures: Sequence[Capture], hand_eye: HandEye, *,
         raise CloudError(f"band half-width must be > 0 mm, got {band_half_width_mm}")
     z0 = float(captures[0].z_mm if scan_z_mm is None else scan_z_mm)
     xyz, src, counts = [], [], []
+    buffers: dict = {}
     for k, cap in enumerate(captures):
         p = _cloud(cap, k)
         T = camera_pose(cap.theta_deg, hand_eye, cap.z_mm)
-        z_row = T[2, :3].astype(p.dtype)
-        keep = np.abs(p @ z_row + (T[2, 3] - z0)) <= band_half_width_mm
-        keep &= _valid_depth(p, depth_range_mm)
-        sel = p[keep]
-        sel = apply(T, sel[np.isfinite(sel).all(axis=1)])
+        sel = p[_band_rows(p, T, z0, band_half_width_mm, buffers)]
+        # The band holds a tiny fraction of the cloud: check depth and finiteness there only.
+        sel = sel[_valid_depth(sel, depth_range_mm) & np.isfinite(sel).all(axis=1)]
+        sel = apply(T, sel)
         if max_radius_mm is not None:
             sel = sel[np.hypot(sel[:, 0], sel[:, 1]) <= max_radius_mm]
         xyz.append(sel)

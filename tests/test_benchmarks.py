@@ -1,0 +1,18 @@
+"""The benchmarks must keep running (their numbers are read from their output, not asserted)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_fit_bench_quick_runs_and_reports_every_target():
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fit_bench.py"), "--quick"],
+                       capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = r.stdout
+    assert "targets met" in out
+    for name in ("same optimum", "least_squares_circle at 1 164", "prattSVD at 100 000",
+                 "KCR", "outlier-free KCR", "8-cloud pipeline under 0.5 s"):
+        assert name in out, name
