@@ -119,7 +119,7 @@ def speed_and_accuracy(quick: bool) -> None:
         funcs = {**mine, **peer}
         if n == 100_000:
             funcs.pop("paper steepest descent")  # 500 full passes: timed separately below
-        t = bench({k: (lambda f=f: f(pts)) for k, f in funcs.items()}, budget)
+        t = bench({k: (lambda f=f, p=pts: f(p)) for k, f in funcs.items()}, budget)
         sd_c, sd_r = kcr_sd(true, 17.839, -6.194, 1.5)
         mc = trials if n < 100_000 else max(3, trials // 20)
         rng = np.random.default_rng(7)

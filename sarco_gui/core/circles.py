@@ -19,9 +19,8 @@ the circle ``(cx, cy, r)`` plus what each method can tell about itself.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
