@@ -13,6 +13,6 @@ def test_fit_bench_quick_runs_and_reports_every_target():
     assert r.returncode == 0, r.stderr[-3000:]
     out = r.stdout
     assert "targets met" in out
-    for name in ("same optimum", "least_squares_circle at 1 164", "prattSVD at 100 000",
-                 "KCR", "outlier-free KCR", "8-cloud pipeline under 0.5 s"):
+    for name in ("generic solver's optimum", "least_squares_circle at 1 164", "prattSVD at 100 000",
+                 "spread within 5 % of KCR", "outlier-free KCR", "under 0.5 s"):
         assert name in out, name
