@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["remove_statistical_outliers", "voxel_down_sample"]
+__all__ = ["clean_band", "remove_statistical_outliers", "voxel_down_sample"]
 
 
 def _o3d():
@@ -45,3 +45,17 @@ def remove_statistical_outliers(points: np.ndarray, nb_neighbors: int = 20,
     _, kept = _cloud(points).remove_statistical_outlier(int(nb_neighbors), float(std_ratio))
     kept = np.asarray(kept, dtype=np.int64)
     return np.asarray(points, dtype=np.float64)[kept], kept
+
+
+def clean_band(points_xyz: np.ndarray, voxel_mm: float = 0.5, nb_neighbors: int = 20,
+               std_ratio: float = 2.0) -> np.ndarray:
+    """Prepare scan-plane band points for fitting: voxel down-sampling, then statistical outlier
+    removal (flying pixels at silhouette edges). ``voxel_mm = 0`` or ``nb_neighbors = 0`` skips
+    that step. Returns the kept (M, 3) points.
+    """
+    pts = np.asarray(points_xyz, dtype=np.float64)
+    if voxel_mm > 0:
+        pts = voxel_down_sample(pts, voxel_mm)
+    if nb_neighbors > 0:
+        pts, _ = remove_statistical_outliers(pts, nb_neighbors, std_ratio)
+    return pts

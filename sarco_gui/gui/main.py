@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from PySide6.QtCore import QTimer
+from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from sarco_gui.app import parse_gui_args
@@ -18,6 +20,9 @@ def main(argv: list[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("sarco_gui")
     app.setOrganizationName("sarco_gui")
+    icon = Path(__file__).resolve().parents[2] / "resources" / "icons" / "sarco_gui.svg"
+    if icon.exists():  # a source checkout or a frozen bundle that ships resources/
+        app.setWindowIcon(QIcon(str(icon)))
     try:
         config = load_config(opts.config)
     except SarcoError as exc:
