@@ -1,0 +1,208 @@
+"""Driver of the 4-axis motion controller (z, r, θ, ψ) over its serial line protocol.
+
+The same driver runs the real controller and the firmware simulator (it is handed a transport,
+so tests can hand it a pseudo-terminal). It pairs replies with commands by sequence number,
+retries a command once when a reply is lost (every command is idempotent: absolute moves,
+velocity set-points, stop), counts corrupted and lost status lines, and keeps the latest status
+with the time it arrived so the engine's watchdog can tell when the stream has stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+
+from sarco_gui.devices.motion_protocol import AXES, LineFramer, Reply, Status, encode, parse_line
+from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.errors import DeviceError, ProtocolError
+
+__all__ = ["MotionController", "MotionStats"]
+
+log = logging.getLogger(__name__)
+
+
+class MotionStats:
+    """Line-quality counters: what the checksums and tick numbers caught."""
+
+    def __init__(self) -> None:
+        self.status_lines = 0
+        self.corrupted = 0  # bad checksum or format
+        self.lost = 0  # gaps in the status tick sequence
+        self.overflows = 0
+        self.retries = 0
+
+    def as_dict(self) -> dict:
+        return dict(vars(self))
+
+
+class MotionController:
+    """Host side of the motion controller.
+
+    Parameters
+    ----------
+    transport : SerialTransport
+        The line to the controller.
+    now : callable
+        Clock used to time-stamp status arrival (the simulated clock for the twin).
+    reply_timeout_s : float
+        Wall-clock wait for a reply before one retry and then :class:`DeviceError`.
+    """
+
+    kind = "motion"
+
+    def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
+                 reply_timeout_s: float = 0.5) -> None:
+        self.transport = transport
+        self.now = now
+        self.reply_timeout_s = reply_timeout_s
+        self.stats = MotionStats()
+        self.firmware = ""
+        self._framer = LineFramer()
+        self._seq = 0
+        self._pending: dict[int, tuple[threading.Event, list]] = {}
+        self._lock = threading.Lock()
+        self._status: Status | None = None
+        self._status_at: float | None = None
+        self._subscribers: list[Callable[[Status], None]] = []
+        self._lost_error: Exception | None = None
+
+    # --- connection -------------------------------------------------------------------------
+    def open(self) -> None:
+        self.transport.open(self._on_data, self._on_lost)
+        self.firmware = " ".join(self._request("PING").words)
+
+    def close(self) -> None:
+        self.transport.close()
+
+    @property
+    def port(self) -> str:
+        return self.transport.port
+
+    def _on_lost(self, exc: Exception) -> None:
+        self._lost_error = exc
+        with self._lock:
+            for ev, box in self._pending.values():
+                box.append(DeviceError(f"motion controller line {self.port} lost: {exc}"))
+                ev.set()
+
+    # --- receiving --------------------------------------------------------------------------
+    def _on_data(self, data: bytes) -> None:
+        lines = self._framer.feed(data)
+        self.stats.overflows = self._framer.overflows
+        for line in lines:
+            try:
+                msg = parse_line(line)
+            except ProtocolError as exc:
+                self.stats.corrupted += 1
+                log.debug("motion: %s", exc)
+                continue
+            if isinstance(msg, Status):
+                self._on_status(msg)
+            elif isinstance(msg, Reply):
+                with self._lock:
+                    waiter = self._pending.pop(msg.seq, None)
+                if waiter is not None:
+                    waiter[1].append(msg)
+                    waiter[0].set()
+            else:
+                self.stats.corrupted += 1  # a command coming back: not from a controller
+
+    def _on_status(self, st: Status) -> None:
+        prev = self._status
+        if prev is not None and st.tick > prev.tick + 1:
+            self.stats.lost += st.tick - prev.tick - 1
+        self.stats.status_lines += 1
+        self._status, self._status_at = st, self.now()
+        for cb in list(self._subscribers):
+            try:
+                cb(st)
+            except Exception:  # noqa: BLE001 - a subscriber must not break the line
+                log.exception("motion status subscriber failed")
+
+    def subscribe(self, callback: Callable[[Status], None]) -> None:
+        self._subscribers.append(callback)
+
+    @property
+    def status(self) -> Status | None:
+        """The latest status line (None before the first)."""
+        return self._status
+
+    def status_age_s(self) -> float:
+        """Time since the latest status arrived, on the driver's clock (inf before the first)."""
+        return float("inf") if self._status_at is None else self.now() - self._status_at
+
+    # --- commands ---------------------------------------------------------------------------
+    def _request(self, verb: str, *args: str) -> Reply:
+        for attempt in (1, 2):
+            with self._lock:
+                self._seq = (self._seq + 1) % 256
+                seq = self._seq
+                ev, box = threading.Event(), []
+                self._pending[seq] = (ev, box)
+            self.transport.write(encode(" ".join((f"#{seq}", verb, *args))))
+            if ev.wait(self.reply_timeout_s):
+                reply = box[0]
+                if isinstance(reply, Exception):
+                    raise reply
+                if not reply.ok:
+                    raise DeviceError(f"motion controller refused {verb}: "
+                                      f"{reply.error_code} {reply.message}".strip())
+                return reply
+            with self._lock:
+                self._pending.pop(seq, None)
+            if attempt == 1:
+                self.stats.retries += 1
+        raise DeviceError(f"motion controller on {self.port} did not answer {verb} "
+                          f"within {self.reply_timeout_s:g} s (twice)")
+
+    @staticmethod
+    def _pairs(values: dict[str, float]) -> list[str]:
+        bad = [a for a in values if a not in AXES]
+        if bad:
+            raise ValueError(f"unknown axis {bad[0]!r}: axes are {', '.join(AXES)}")
+        return [f"{a}={v:.4f}" for a, v in values.items()]
+
+    def enable(self) -> None:
+        self._request("ENABLE")
+
+    def disable(self) -> None:
+        self._request("DISABLE")
+
+    def reset(self) -> None:
+        self._request("RESET")
+
+    def home(self) -> None:
+        """Start homing; ``status.flag("homed")`` turns true when it is done."""
+        self._request("HOME")
+
+    def move(self, **targets: float) -> None:
+        """Absolute moves, e.g. ``move(theta=-40, psi=5)`` (mm, degrees)."""
+        self._request("MOVE", *self._pairs(targets))
+
+    def velocity(self, **velocities: float) -> None:
+        """Velocity set-points (mm/s, °/s); they lapse after 100 ms unless sent again."""
+        self._request("VEL", *self._pairs(velocities))
+
+    def stop(self) -> None:
+        """Decelerate every axis to rest."""
+        self._request("STOP")
+
+    def emergency_stop(self) -> None:
+        """Stop every axis at once and disable the drives."""
+        self._request("ESTOP")
+
+    def set_stream_rate(self, hz: float) -> None:
+        self._request("STREAM", f"{hz:g}")
+
+    def soft_limits(self) -> dict[str, tuple[float, float]]:
+        out = {}
+        for w in self._request("LIMITS").words:
+            axis, _, rng = w.partition("=")
+            lo, _, hi = rng.partition("..")
+            try:
+                out[axis] = (float(lo), float(hi))
+            except ValueError:
+                raise ProtocolError(f"bad LIMITS reply field {w!r}") from None
+        return out
