@@ -59,7 +59,146 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with --robust: reject points beyond K robust SDs (default 3.5)")
     fit.add_argument("--json", action="store_true", help="print one JSON object")
     fit.set_defaults(func=cmd_fit)
+
+    dev = sub.add_parser("devices", help="open every device and print its status",
+                         description="Open every device through its transport and print a "
+                         "status table (device, driver, transport and port, state).")
+    _device_args(dev)
+    dev.add_argument("--check", action="store_true", help="open, query and close each device "
+                     "(the default action)")
+    dev.set_defaults(func=cmd_devices)
+
+    cap = sub.add_parser("capture", help="take the 8 camera clouds and write them as PLY",
+                         description="Home, move to the scan plane, take a cloud at each "
+                         "capture angle, write clouds/theta_*.ply (camera frame) and "
+                         "clouds/merged_robot.ply, and fit the arcs.")
+    _device_args(cap)
+    cap.add_argument("--out", type=Path, required=True, metavar="DIR",
+                     help="folder to write the clouds to (created)")
+    cap.add_argument("--json", action="store_true", help="print one JSON object")
+    cap.set_defaults(func=cmd_capture)
     return parser
+
+
+def _device_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--sim", dest="sim", action="store_true", default=None,
+                   help="use the simulated device (the default unless --config names real ones)")
+    g.add_argument("--real", dest="sim", action="store_false",
+                   help="use the devices named in the configuration")
+    p.add_argument("--config", type=Path, metavar="FILE", help="TOML configuration file")
+    p.add_argument("--phantom", default=None, metavar="NAME",
+                   help="simulated phantom: bean-curd (default), piggy-bank or thigh")
+    p.add_argument("--speed", default="max", metavar="N|max",
+                   help="simulated time: real time × N, or max (default) for as fast as possible")
+
+
+def _config_and_devices(args):
+    from sarco_gui.config import DevicesConfig, load_config  # noqa: PLC0415
+    from sarco_gui.devices.sim.clock import parse_speed  # noqa: PLC0415
+
+    cfg = load_config(args.config)
+    if args.sim or (args.sim is None and args.config is None):
+        cfg = _replace(cfg, devices=DevicesConfig(phantom=cfg.devices.phantom))
+    try:
+        speed = parse_speed(args.speed)
+    except ValueError as exc:
+        raise _UsageError(f"--speed: {exc}") from None
+    return cfg, speed
+
+
+def _replace(obj, **kw):
+    import dataclasses  # noqa: PLC0415
+
+    return dataclasses.replace(obj, **kw)
+
+
+class _UsageError(SarcoError):
+    pass
+
+
+def cmd_devices(args: argparse.Namespace) -> int:
+    from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
+
+    cfg, speed = _config_and_devices(args)
+    devs = open_devices(cfg.devices, speed=speed, phantom=args.phantom, hand_eye=cfg.hand_eye,
+                        tolerate_failures=True)
+    try:
+        rows = [("device", "driver", "transport / port", "state")]
+        rows += [(s.device, s.driver, s.transport, s.state) for s in devs.statuses]
+        if devs.world is not None:
+            info = devs.world.info
+            rows.append(("phantom", "simulated", f"speed {info.speed}", info.phantom))
+        widths = [max(len(r[i]) for r in rows) for i in range(4)]
+        for k, r in enumerate(rows):
+            print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+            if k == 0:
+                print("  ".join("-" * w for w in widths))
+        bad = [s for s in devs.statuses if not s.ok]
+    finally:
+        devs.close()
+    return 1 if bad else 0
+
+
+def _progress_printer(enabled: bool):
+    last = {"stage": None}
+    tty = sys.stderr.isatty()
+
+    def show(stage: str, fraction: float) -> None:
+        if not enabled:
+            return
+        if tty:
+            bar = "#" * int(30 * fraction)
+            sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:3.0f}%  {stage:<40}")
+            sys.stderr.flush()
+        elif stage != last["stage"]:
+            print(f"sarco: {stage}", file=sys.stderr)
+        last["stage"] = stage
+    return show
+
+
+def cmd_capture(args: argparse.Namespace) -> int:
+    from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
+    from sarco_gui.engine.capture import (  # noqa: PLC0415
+        capture_clouds,
+        fit_captures,
+        home,
+        move_to_scan_plane,
+    )
+    from sarco_gui.store.clouds import write_clouds  # noqa: PLC0415
+
+    cfg, speed = _config_and_devices(args)
+    progress = _progress_printer(not args.json)
+    devs = open_devices(cfg.devices, speed=speed, phantom=args.phantom, hand_eye=cfg.hand_eye)
+    try:
+        t0 = devs.now()
+        home(devs, progress)
+        move_to_scan_plane(devs, cfg, progress)
+        t1 = devs.now()
+        caps = capture_clouds(devs, cfg, progress)
+        t2 = devs.now()
+        res = fit_captures(caps, cfg)
+        extra = {"phantom": devs.world.info.phantom if devs.world else None,
+                 "device_time_s": {"home_and_plane": t1 - t0, "capture": t2 - t1}}
+        desc = write_clouds(args.out, caps, cfg.hand_eye, extra)
+    finally:
+        devs.close()
+    if sys.stderr.isatty() and not args.json:
+        sys.stderr.write("\n")
+    out = {"out": str(args.out), **desc, "band_points": res.band.n_points,
+           "fitted_points": int(len(res.cleaned_xyz)), "fit": res.fit.to_dict(),
+           "compute_s": res.compute_s}
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"wrote {len(caps)} camera-frame clouds and the merged robot-frame cloud "
+          f"({desc['merged']['n_points']} points) to {args.out / 'clouds'}")
+    print(f"scan-plane band: {res.band.n_points} points, {len(res.cleaned_xyz)} after cleaning; "
+          f"device time {extra['device_time_s']['capture']:.1f} s, fit {1e3 * res.compute_s:.0f} ms")
+    fit_out = res.fit.to_dict()
+    fit_out["elapsed_ms"] = res.compute_s * 1e3
+    print(format_fit_table(args.out / "clouds", fit_out))
+    return 0
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
@@ -118,6 +257,8 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except SarcoError as exc:
         where = f"{args.file}: " if getattr(args, "file", None) else ""
+        if getattr(args, "func", None) is cmd_capture or getattr(args, "func", None) is cmd_devices:
+            where = ""
         print(f"sarco: error: {where}{exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -31,7 +31,7 @@ from pathlib import Path
 from sarco_gui.core.frames import HandEye
 from sarco_gui.errors import ConfigError
 
-__all__ = ["CaptureConfig", "Config", "FitConfig", "load_config"]
+__all__ = ["CaptureConfig", "Config", "DevicesConfig", "FitConfig", "load_config"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,9 @@ class CaptureConfig:
     depth_max_mm: float = 1000.0  # anything farther is the room, not the thigh
     max_radius_mm: float = 200.0  # farther from the arch centre is the arch or the bed
     voxel_mm: float = 0.5  # down-sampling of the band before fitting (0 = off)
+    outlier_neighbors: int = 20  # statistical outlier removal of flying pixels (0 = off)
+    outlier_std_ratio: float = 2.0
+    scan_z_mm: float = 150.0  # linear-guide position of the scan plane (mid-thigh)
 
     def __post_init__(self) -> None:
         if len(self.angles_deg) < 1:
@@ -79,12 +82,39 @@ class FitConfig:
 
 
 @dataclass(frozen=True)
+class DevicesConfig:
+    """Which devices to use: ``"sim"`` for the simulated twin (the default), else the real one.
+
+    ``motion_port`` and ``force_port`` are serial device paths (``/dev/ttyUSB0``) or pyserial
+    URLs; ``camera`` is ``"sim"`` or ``"realsense"`` (optionally ``"realsense:SERIAL"``).
+    """
+
+    motion_port: str = "sim"
+    force_port: str = "sim"
+    camera: str = "sim"
+    ultrasound: str = "sim"
+    motion_baud: int = 921_600
+    force_baud: int = 921_600
+    phantom: str = "bean-curd"  # what the simulated device has in its arch
+
+    def __post_init__(self) -> None:
+        if not (self.camera == "sim" or self.camera.split(":")[0] == "realsense"):
+            raise ConfigError(f"devices.camera must be sim or realsense[:SERIAL], got "
+                              f"{self.camera!r}")
+
+    @property
+    def any_simulated(self) -> bool:
+        return "sim" in (self.motion_port, self.force_port, self.camera)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything configurable, grouped by section."""
 
     capture: CaptureConfig = field(default_factory=CaptureConfig)
     fit: FitConfig = field(default_factory=FitConfig)
     hand_eye: HandEye = field(default_factory=HandEye)
+    devices: DevicesConfig = field(default_factory=DevicesConfig)
 
 
 def _positive(obj, *names: str) -> None:

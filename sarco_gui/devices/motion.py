@@ -51,11 +51,14 @@ class MotionController:
     """
 
     kind = "motion"
+    driver = "sarco line protocol over pyserial"
 
     def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep,
                  reply_timeout_s: float = 0.5) -> None:
         self.transport = transport
         self.now = now
+        self.sleep = sleep
         self.reply_timeout_s = reply_timeout_s
         self.stats = MotionStats()
         self.firmware = ""
@@ -67,6 +70,7 @@ class MotionController:
         self._status_at: float | None = None
         self._subscribers: list[Callable[[Status], None]] = []
         self._lost_error: Exception | None = None
+        self._ack_device_ms = -1
 
     # --- connection -------------------------------------------------------------------------
     def open(self) -> None:
@@ -101,6 +105,9 @@ class MotionController:
             if isinstance(msg, Status):
                 self._on_status(msg)
             elif isinstance(msg, Reply):
+                # Status and replies share one ordered stream: the status seen so far is from
+                # before the controller took this command; later ones are from after it.
+                self._ack_device_ms = self._status.t_ms if self._status is not None else -1
                 with self._lock:
                     waiter = self._pending.pop(msg.seq, None)
                 if waiter is not None:
@@ -192,6 +199,27 @@ class MotionController:
     def emergency_stop(self) -> None:
         """Stop every axis at once and disable the drives."""
         self._request("ESTOP")
+
+    def wait_idle(self, timeout_s: float = 30.0, settle_s: float = 0.02) -> Status:
+        """Wait until no axis moves; raise on a fault or timeout.
+
+        Only status lines stamped (by the controller's clock) at least ``settle_s`` after the
+        last acknowledged command count, so the command's own latency cannot pass for "idle".
+        """
+        fresh_ms = self._ack_device_ms + settle_s * 1000.0
+        t_end = self.now() + timeout_s
+        while True:
+            st = self._status
+            if self._lost_error is not None:
+                raise DeviceError(f"motion controller line {self.port} lost")
+            if st is not None and st.flag("fault"):
+                raise DeviceError(f"motion controller fault {st.fault}")
+            if (st is not None and st.t_ms >= fresh_ms and not st.flag("moving")
+                    and not st.flag("homing")):
+                return st
+            if self.now() > t_end:
+                raise DeviceError(f"axes still moving after {timeout_s:g} s")
+            self.sleep(0.01)
 
     def set_stream_rate(self, hz: float) -> None:
         self._request("STREAM", f"{hz:g}")

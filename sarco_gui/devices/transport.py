@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 
 import serial
@@ -40,6 +41,7 @@ class SerialTransport:
         self._on_lost: Callable[[Exception], None] | None = None
         self._wlock = threading.Lock()
         self.connected = False
+        self._busy = False
 
     def open(self, on_data: Callable[[bytes], None],
              on_lost: Callable[[Exception], None] | None = None) -> None:
@@ -60,6 +62,7 @@ class SerialTransport:
         while self.connected and ser is not None:
             try:
                 data = ser.read(max(1, ser.in_waiting))
+                self._busy = bool(data)
             except (serial.SerialException, OSError, TypeError) as exc:
                 if self.connected:
                     self.connected = False
@@ -73,6 +76,22 @@ class SerialTransport:
                 except Exception:  # noqa: BLE001 - a driver bug must not kill the reader
                     log.exception("driver callback failed on %d bytes from %s", len(data),
                                   self.port)
+            self._busy = False
+
+    def wait_idle(self, timeout_s: float = 0.05) -> None:
+        """Wait (wall clock) until every received byte has been handed to the driver. The
+        simulated clock calls this in lockstep mode so the host is never behind the twin."""
+        deadline = time.monotonic() + timeout_s
+        while self.connected and self._ser is not None:
+            try:
+                pending = self._ser.in_waiting
+            except (serial.SerialException, OSError, TypeError):
+                return
+            if not pending and not self._busy:
+                return
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.00005)
 
     def write(self, data: bytes) -> None:
         if not self.connected or self._ser is None:

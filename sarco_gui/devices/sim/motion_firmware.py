@@ -146,6 +146,9 @@ class MotionFirmware(PtyDevice):
                 for a in self.axes.values():
                     a.step(t, dt)
                 self._check_faults()
+            else:
+                for a in self.axes.values():  # drives off, brakes on
+                    a.actual_vel = 0.0
             if self.homing and all(a.mode == "idle" for a in self.axes.values()):
                 self.homing, self.homed = False, True
             if self.stream_hz > 0 and t + 1e-9 >= self._next_status:

@@ -1,0 +1,122 @@
+"""Open the configured devices: real drivers, or the same drivers connected to the twins.
+
+Which is used is configuration (:class:`sarco_gui.config.DevicesConfig`), never code: ``"sim"``
+starts a :class:`SimWorld` and hands the drivers its pseudo-terminals and software camera.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from sarco_gui.config import DevicesConfig
+from sarco_gui.core.frames import HandEye
+from sarco_gui.devices.camera import RealSenseCamera
+from sarco_gui.devices.force import ForceSensor
+from sarco_gui.devices.motion import MotionController
+from sarco_gui.devices.protocols import DepthCamera
+from sarco_gui.devices.sim.world import SimWorld
+from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.errors import DeviceError
+
+__all__ = ["DeviceSet", "DeviceStatus", "open_devices"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class DeviceStatus:
+    device: str
+    driver: str
+    transport: str
+    state: str
+    ok: bool
+
+
+@dataclass
+class DeviceSet:
+    """The opened devices plus the clock they run on (simulated or wall)."""
+
+    motion: MotionController
+    force: ForceSensor
+    camera: DepthCamera
+    now: Callable[[], float]
+    sleep: Callable[[float], None]
+    world: SimWorld | None = None
+    statuses: list[DeviceStatus] = field(default_factory=list)
+
+    def close(self) -> None:
+        for d in (self.camera, self.force, self.motion):
+            try:
+                d.close()
+            except Exception:  # noqa: BLE001 - closing must go on for the others
+                log.exception("closing %s", d)
+        if self.world is not None:
+            self.world.close()
+
+
+def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str | None = None,
+                 hand_eye: HandEye | None = None, tolerate_failures: bool = False) -> DeviceSet:
+    """Open every device. With ``tolerate_failures`` a device that cannot be opened is reported
+    in ``statuses`` instead of raising (for ``sarco devices --check``)."""
+    world = None
+    if cfg.any_simulated:
+        world = SimWorld(phantom or cfg.phantom, speed, hand_eye=hand_eye)
+    now = world.clock.now if world else time.monotonic
+    sleep = world.clock.sleep if world else time.sleep
+    statuses: list[DeviceStatus] = []
+
+    def port(value: str, sim_port: str) -> str:
+        return sim_port if value == "sim" else value
+
+    motion = MotionController(SerialTransport(port(cfg.motion_port, world.motion.port)
+                                              if world else cfg.motion_port, cfg.motion_baud),
+                              now=now, sleep=sleep)
+    force = ForceSensor(SerialTransport(port(cfg.force_port, world.force.port)
+                                        if world else cfg.force_port, cfg.force_baud), now=now)
+    if world is not None:  # lockstep: the host takes each step's bytes before time moves on
+        world.clock.register_sync(motion.transport.wait_idle)
+        world.clock.register_sync(force.transport.wait_idle)
+    if cfg.camera == "sim":
+        camera = world.camera
+    else:
+        serial = cfg.camera.partition(":")[2] or None
+        camera = RealSenseCamera(serial)
+    sim_of = {"motion": cfg.motion_port == "sim", "force": cfg.force_port == "sim",
+              "camera": cfg.camera == "sim"}
+    for name, dev in (("motion controller", motion), ("force/torque sensor", force),
+                      ("depth camera", camera)):
+        kind = dev.kind
+        driver = getattr(dev, "driver", type(dev).__name__)
+        if sim_of[kind] and kind != "camera":
+            driver += " → firmware twin"
+        try:
+            dev.open()
+            statuses.append(DeviceStatus(name, driver, dev.port, _state(dev, sleep), True))
+        except DeviceError as exc:
+            if not tolerate_failures:
+                for d in (motion, force, camera):
+                    try:
+                        d.close()
+                    except Exception:  # noqa: BLE001
+                        pass
+                if world:
+                    world.close()
+                raise
+            statuses.append(DeviceStatus(name, driver, dev.port, f"FAILED: {exc}", False))
+    return DeviceSet(motion, force, camera, now, sleep, world, statuses)
+
+
+def _state(dev, sleep) -> str:
+    if isinstance(dev, MotionController):
+        sleep(0.05)
+        rate = "no status stream" if dev.status is None else "status streaming"
+        return f"ok ({dev.firmware}, {rate})"
+    if isinstance(dev, ForceSensor):
+        sleep(0.05)
+        if dev.latest is None:
+            return "open, but no readings yet"
+        return f"ok ({dev.frames} frames, Fy {dev.latest.fy:+.2f} N raw)"
+    return "ok"

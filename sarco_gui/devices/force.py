@@ -1,0 +1,174 @@
+"""Driver of the serial 6-axis force/torque sensor, with tare and gravity compensation.
+
+The raw reading (sensor frame = probe frame: x along the array, y along the probe axis away
+from the skin, z along the thigh) holds the contact force, the probe's weight turned by the
+probe's orientation φ = θ + ψ, and a bias. :class:`GravityModel` removes the last two:
+
+    F_contact = F_raw − bias − R(φ)ᵀ (0, −m g, 0)
+
+and :func:`calibrate_gravity` finds ``bias`` and ``m`` by least squares from readings taken in
+air at several orientations. The radial force the controller holds is F_contact's y component.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sarco_gui.devices.force_protocol import FrameParser, Wrench
+from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.errors import DeviceError
+
+__all__ = ["ForceSensor", "GravityModel", "calibrate_gravity"]
+
+log = logging.getLogger(__name__)
+G = 9.81
+
+
+def _rot_t(phi_deg: float) -> np.ndarray:
+    """R_robot_probeᵀ for probe axis angle φ (rotation about z only)."""
+    p = math.radians(phi_deg)
+    c, s = math.cos(p), math.sin(p)
+    # columns of R: x = (c, −s, 0), y = (s, c, 0), z = (0, 0, 1)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class GravityModel:
+    """Bias (sensor frame, N) and probe mass (kg) for gravity compensation."""
+
+    bias_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass_kg: float = 0.0
+
+    def compensate(self, force_n: Sequence[float], probe_angle_deg: float) -> np.ndarray:
+        """Contact force in the sensor frame from a raw reading at probe angle φ (degrees)."""
+        weight = _rot_t(probe_angle_deg) @ np.array([0.0, -self.mass_kg * G, 0.0])
+        return np.asarray(force_n, dtype=float) - np.asarray(self.bias_n) - weight
+
+    def tared(self, mean_force_n: Sequence[float], probe_angle_deg: float) -> GravityModel:
+        """A copy whose bias makes the current reading (probe in air, at φ) read zero."""
+        weight = _rot_t(probe_angle_deg) @ np.array([0.0, -self.mass_kg * G, 0.0])
+        bias = np.asarray(mean_force_n, dtype=float) - weight
+        return GravityModel(tuple(float(v) for v in bias), self.mass_kg)
+
+    def radial(self, force_n: Sequence[float], probe_angle_deg: float) -> float:
+        """The compensated force along the probe axis (N, positive = pressing on the skin)."""
+        return float(self.compensate(force_n, probe_angle_deg)[1])
+
+
+def calibrate_gravity(forces_n: np.ndarray, probe_angles_deg: np.ndarray) -> GravityModel:
+    """Least-squares bias and mass from readings in air (no contact) at several orientations.
+
+    ``forces_n`` is (K, 3), ``probe_angles_deg`` (K,). Needs at least two distinct angles.
+    """
+    F = np.asarray(forces_n, dtype=float)
+    phi = np.asarray(probe_angles_deg, dtype=float)
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) != len(phi) or len(F) < 2:
+        raise ValueError("need (K, 3) forces and K ≥ 2 matching angles")
+    if np.ptp(phi) < 10:
+        raise ValueError("calibration angles must span at least 10° to separate mass and bias")
+    rows, rhs = [], []
+    for f, p in zip(F, phi, strict=True):
+        g_dir = _rot_t(p) @ np.array([0.0, -G, 0.0])  # weight per kg in the sensor frame
+        for i in range(3):
+            row = np.zeros(4)
+            row[i] = 1.0
+            row[3] = g_dir[i]
+            rows.append(row)
+            rhs.append(f[i])
+    sol, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
+    return GravityModel(tuple(float(v) for v in sol[:3]), float(sol[3]))
+
+
+class ForceSensor:
+    """Host side of the F/T sensor.
+
+    Parameters
+    ----------
+    transport : SerialTransport
+    now : callable
+        Clock that time-stamps arrivals (the simulated clock for the twin).
+    rate_hz : float
+        Stream rate requested at :meth:`open`.
+    """
+
+    kind = "force"
+    driver = "binary F/T frames over pyserial"
+
+    def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
+                 rate_hz: float = 500.0, history: int = 4096) -> None:
+        self.transport = transport
+        self.now = now
+        self.rate_hz = rate_hz
+        self.parser = FrameParser()
+        self.frames = 0
+        self.lost = 0
+        self._latest: Wrench | None = None
+        self._latest_at: float | None = None
+        self._recent: deque[tuple[float, Wrench]] = deque(maxlen=history)
+        self._subscribers: list[Callable[[Wrench], None]] = []
+        self._lock = threading.Lock()
+
+    @property
+    def port(self) -> str:
+        return self.transport.port
+
+    def open(self) -> None:
+        self.transport.open(self._on_data)
+        self.transport.write(f"S{self.rate_hz:g}\n".encode())
+
+    def close(self) -> None:
+        if self.transport.connected:
+            try:
+                self.transport.write(b"X\n")
+            except DeviceError:
+                pass
+        self.transport.close()
+
+    def _on_data(self, data: bytes) -> None:
+        for w in self.parser.feed(data):
+            prev = self._latest
+            if prev is not None:
+                gap = (w.seq - prev.seq) % 256
+                if gap > 1:
+                    self.lost += gap - 1
+            t = self.now()
+            with self._lock:
+                self._latest, self._latest_at = w, t
+                self._recent.append((t, w))
+            self.frames += 1
+            for cb in list(self._subscribers):
+                try:
+                    cb(w)
+                except Exception:  # noqa: BLE001
+                    log.exception("force subscriber failed")
+
+    def subscribe(self, callback: Callable[[Wrench], None]) -> None:
+        self._subscribers.append(callback)
+
+    @property
+    def latest(self) -> Wrench | None:
+        return self._latest
+
+    def age_s(self) -> float:
+        return float("inf") if self._latest_at is None else self.now() - self._latest_at
+
+    def mean_force(self, since_s: float) -> np.ndarray:
+        """Mean raw force of the frames that arrived in the last ``since_s`` seconds."""
+        t0 = self.now() - since_s
+        with self._lock:
+            sel = [w.force for t, w in self._recent if t >= t0]
+        if not sel:
+            raise DeviceError(f"no force readings in the last {since_s:g} s from {self.port}")
+        return np.mean(sel, axis=0)
+
+    def stats(self) -> dict:
+        return {"frames": self.frames, "lost": self.lost, "crc_errors": self.parser.crc_errors,
+                "resyncs": self.parser.resyncs}

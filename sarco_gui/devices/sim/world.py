@@ -1,0 +1,100 @@
+"""The simulated scanner: one clock, one phantom, and the twins of every device, wired together.
+
+The motion firmware's *actual* axis positions drive the force sensor's contact model and the
+camera's pose, so following error, a stalled axis or a moving subject show up in the force and
+the clouds as they would on the real device. The host talks to the motion and force twins over
+their pseudo-terminals through the real drivers, and to the camera twin through pyrealsense2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sarco_gui.core.frames import HandEye
+from sarco_gui.core.kinematics import ProbePose, probe_pose
+from sarco_gui.devices.sim.camera import SimulatedRealSense
+from sarco_gui.devices.sim.clock import SimClock
+from sarco_gui.devices.sim.force_firmware import ForceFirmware
+from sarco_gui.devices.sim.motion_firmware import MotionFirmware
+from sarco_gui.devices.sim.phantoms import Model, get_model
+from sarco_gui.errors import ConfigError
+
+__all__ = ["FAULTS", "SimWorld"]
+
+FAULTS = ("serial-unplug", "serial-garble", "force-spike", "force-dropout", "axis-stall",
+          "subject-moves", "camera-drop", "us-loss", "estop")
+
+
+@dataclass(frozen=True)
+class SimInfo:
+    phantom: str
+    description: str
+    params: dict
+    speed: str
+
+
+class SimWorld:
+    """Everything simulated, started and ready for the drivers.
+
+    Parameters
+    ----------
+    phantom : str
+        Model name (bean-curd, piggy-bank, thigh).
+    speed : float or None
+        Real-time factor; None runs in lockstep as fast as possible (see :class:`SimClock`).
+    hand_eye : HandEye
+        The simulated device's true camera mount.
+    """
+
+    def __init__(self, phantom: str = "bean-curd", speed: float | None = 1.0, *,
+                 hand_eye: HandEye | None = None, seed: int = 0) -> None:
+        self.model: Model = get_model(phantom)
+        self.clock = SimClock(speed)
+        self.motion = MotionFirmware(self.clock, seed=seed)
+        self.force = ForceFirmware(self.clock, self.model, self.probe_pose, seed=seed + 1)
+        self.camera = SimulatedRealSense(self.clock, self.model, self.carriage, hand_eye,
+                                         seed=seed + 2)
+        self.clock.start()
+
+    @property
+    def info(self) -> SimInfo:
+        s = "max" if self.clock.speed is None else f"{self.clock.speed:g}"
+        return SimInfo(self.model.name, self.model.description, dict(self.model.params), s)
+
+    def carriage(self) -> tuple[float, float]:
+        a = self.motion.axes
+        return a["theta"].actual, a["z"].actual
+
+    def probe_pose(self) -> ProbePose:
+        a = self.motion.axes
+        return probe_pose(a["theta"].actual, a["r"].actual, a["psi"].actual, a["z"].actual)
+
+    def inject(self, fault: str, **kw) -> None:
+        """Make one of :data:`FAULTS` happen now."""
+        if fault == "serial-unplug":
+            self.motion.unplugged = self.force.unplugged = True
+        elif fault == "serial-garble":
+            self.motion.garble_probability = self.force.garble_probability = kw.get("p", 0.01)
+        elif fault == "force-spike":
+            self.force.spike(kw.get("newtons", 15.0), kw.get("duration_s", 0.02))
+        elif fault == "force-dropout":
+            self.force.dropout(kw.get("duration_s", 0.5))
+        elif fault == "axis-stall":
+            self.motion.stall(kw.get("axis", "theta"))
+        elif fault == "subject-moves":
+            dx, dy = kw.get("shift_mm", (3.0, -2.0))
+            self.force.subject_shift_xy = self.camera.subject_shift_xy = (dx, dy)
+        elif fault == "camera-drop":
+            self.camera.drop_next = kw.get("frames", 1)
+        elif fault == "estop":
+            self.motion._command("ESTOP", ())
+        elif fault == "us-loss":
+            raise ConfigError("the ultrasound twin is not built yet (issue 3, next session)")
+        else:
+            raise ConfigError(f"unknown fault {fault!r}: choose one of {', '.join(FAULTS)}")
+
+    def close(self) -> None:
+        self.clock.stop()
+        self.camera.close()
+        self.force.close()
+        self.motion.close()

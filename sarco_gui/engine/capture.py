@@ -1,0 +1,86 @@
+"""The capture and fit stages: home, move to the scan plane, take the clouds, fit the arcs.
+
+Plain functions over a :class:`DeviceSet`, used by ``sarco capture`` now and by the scan
+engine's Capture and Fit states.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sarco_gui.cloudtools import clean_band
+from sarco_gui.config import Config
+from sarco_gui.core.fitting import ArcsFit, fit_arcs
+from sarco_gui.core.pointcloud import Capture, ScanPlaneCloud, scan_plane_points
+from sarco_gui.devices.factory import DeviceSet
+
+__all__ = ["CaptureResult", "capture_clouds", "fit_captures", "home", "move_to_scan_plane"]
+
+Progress = Callable[[str, float], None]  # (stage text, fraction 0..1)
+
+
+def _noop(stage: str, fraction: float) -> None:
+    pass
+
+
+def home(devs: DeviceSet, progress: Progress = _noop) -> None:
+    """Enable the drives and home every axis."""
+    progress("homing", 0.0)
+    devs.motion.enable()
+    devs.motion.home()
+    devs.motion.wait_idle(timeout_s=60)
+    progress("homing", 1.0)
+
+
+def move_to_scan_plane(devs: DeviceSet, cfg: Config, progress: Progress = _noop) -> None:
+    progress("moving to the scan plane", 0.0)
+    devs.motion.move(z=cfg.capture.scan_z_mm, theta=0.0, psi=0.0)
+    devs.motion.wait_idle(timeout_s=60)
+    progress("moving to the scan plane", 1.0)
+
+
+def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop) -> list[Capture]:
+    """Move the eye-in-hand camera through the capture angles and take a cloud at each.
+
+    The θ and z recorded with each cloud are the *measured* axis positions when the frame was
+    taken, not the commanded ones.
+    """
+    angles = cfg.capture.angles_deg
+    caps = []
+    for i, theta in enumerate(angles):
+        progress(f"capturing at θ = {theta:g}°", i / len(angles))
+        devs.motion.move(theta=theta)
+        st = devs.motion.wait_idle(timeout_s=30)
+        frame = devs.camera.capture()
+        caps.append(Capture(st.theta_deg, frame.points_mm, st.z_mm))
+    progress("capture done", 1.0)
+    devs.motion.move(theta=0.0)
+    return caps
+
+
+@dataclass(frozen=True)
+class CaptureResult:
+    band: ScanPlaneCloud
+    cleaned_xyz: np.ndarray
+    fit: ArcsFit
+    compute_s: float
+
+
+def fit_captures(captures: list[Capture], cfg: Config) -> CaptureResult:
+    """Band → voxel + statistical-outlier cleaning → enhanced piecewise arc fit."""
+    t0 = time.perf_counter()
+    c = cfg.capture
+    band = scan_plane_points(captures, cfg.hand_eye, scan_z_mm=c.scan_z_mm,
+                             band_half_width_mm=c.band_half_width_mm,
+                             depth_range_mm=(c.depth_min_mm, c.depth_max_mm),
+                             max_radius_mm=c.max_radius_mm)
+    pts = clean_band(band.points_xyz, c.voxel_mm, c.outlier_neighbors, c.outlier_std_ratio)
+    f = cfg.fit
+    fit = fit_arcs(pts[:, :2], n_arcs=f.n_arcs, robust=f.robust, method=f.method,
+                   outlier_sigma=f.outlier_sigma)
+    fit.to_dict()  # error measures are part of the fit's cost
+    return CaptureResult(band, pts, fit, time.perf_counter() - t0)

@@ -1,0 +1,22 @@
+import pytest
+
+from sarco_gui.config import DevicesConfig
+from sarco_gui.devices.factory import open_devices
+
+
+@pytest.fixture()
+def sim_devices(request):
+    """Drivers connected to a lockstep twin of the whole scanner (bean-curd phantom)."""
+    phantom = getattr(request, "param", "bean-curd")
+    devs = open_devices(DevicesConfig(), speed=None, phantom=phantom)
+    yield devs
+    devs.close()
+    assert devs.world.motion.errors == [] and devs.world.force.errors == []
+    assert devs.world.clock.errors == []
+
+
+def homed(devs):
+    devs.motion.enable()
+    devs.motion.home()
+    devs.motion.wait_idle(60)
+    return devs
