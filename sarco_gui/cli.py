@@ -158,6 +158,7 @@ def _progress_printer(enabled: bool):
 
 
 def cmd_capture(args: argparse.Namespace) -> int:
+    from sarco_gui.cloudtools import preload  # noqa: PLC0415
     from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
     from sarco_gui.engine.capture import (  # noqa: PLC0415
         capture_clouds,
@@ -169,6 +170,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
 
     cfg, speed = _config_and_devices(args)
     progress = _progress_printer(not args.json)
+    preload()  # open3d takes about a second to import: not part of the fit's time
     devs = open_devices(cfg.devices, speed=speed, phantom=args.phantom, hand_eye=cfg.hand_eye)
     try:
         t0 = devs.now()
@@ -193,8 +195,9 @@ def cmd_capture(args: argparse.Namespace) -> int:
         return 0
     print(f"wrote {len(caps)} camera-frame clouds and the merged robot-frame cloud "
           f"({desc['merged']['n_points']} points) to {args.out / 'clouds'}")
-    print(f"scan-plane band: {res.band.n_points} points, {len(res.cleaned_xyz)} after cleaning; "
-          f"device time {extra['device_time_s']['capture']:.1f} s, fit {1e3 * res.compute_s:.0f} ms")
+    dev_s = extra["device_time_s"]["capture"]
+    print(f"scan-plane band: {res.band.n_points} points, {len(res.cleaned_xyz)} after "
+          f"cleaning; device time {dev_s:.1f} s, fit {1e3 * res.compute_s:.0f} ms")
     fit_out = res.fit.to_dict()
     fit_out["elapsed_ms"] = res.compute_s * 1e3
     print(format_fit_table(args.out / "clouds", fit_out))

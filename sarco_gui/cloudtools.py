@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["clean_band", "remove_statistical_outliers", "voxel_down_sample"]
+__all__ = ["clean_band", "preload", "remove_statistical_outliers", "voxel_down_sample"]
 
 
 def _o3d():
@@ -18,6 +18,11 @@ def _o3d():
 
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     return o3d
+
+
+def preload() -> None:
+    """Import open3d now (about a second), e.g. while the devices connect."""
+    _o3d()
 
 
 def _cloud(points: np.ndarray):

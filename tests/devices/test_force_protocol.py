@@ -1,7 +1,7 @@
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sarco_gui.devices.force_protocol import (FRAME_SIZE, FrameParser, crc16, encode_frame)
+from sarco_gui.devices.force_protocol import FRAME_SIZE, FrameParser, crc16, encode_frame
 
 
 def test_round_trip_and_units():

@@ -2,8 +2,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sarco_gui.devices.motion_protocol import (MAX_LINE, LineFramer, Reply, Status, crc8,
-                                               encode, parse_line)
+from sarco_gui.devices.motion_protocol import (
+    MAX_LINE,
+    LineFramer,
+    Reply,
+    Status,
+    crc8,
+    encode,
+    parse_line,
+)
 from sarco_gui.errors import ProtocolError
 
 STATUS = "!S 17 1234 150.000 120.500 -40.000 2.250 0.000 -1.000 1.200 0.000 7 NONE"

@@ -44,7 +44,7 @@ def default_axes() -> dict[str, AxisSpec]:
     """The simulated scanner's axes. r is the distance from the arch centre to the probe face."""
     return {
         "z": AxisSpec("z", 0.0, 300.0, 5.0, 20.0, 100.0, 0.001, 0.0, 2.0),
-        "r": AxisSpec("r", 40.0, 200.0, 5.0, 15.0, 200.0, 0.001, 180.0, 1.5),
+        "r": AxisSpec("r", 15.0, 200.0, 5.0, 15.0, 200.0, 0.001, 180.0, 1.5),
         "theta": AxisSpec("theta", -60.0, 60.0, 3.0, 15.0, 60.0, 0.001, 0.0, 1.0),
         "psi": AxisSpec("psi", -45.0, 45.0, 3.0, 45.0, 300.0, 0.001, 0.0, 1.5),
     }
