@@ -101,10 +101,13 @@ class DevicesConfig:
         if not (self.camera == "sim" or self.camera.split(":")[0] == "realsense"):
             raise ConfigError(f"devices.camera must be sim or realsense[:SERIAL], got "
                               f"{self.camera!r}")
+        if not (self.ultrasound == "sim" or self.ultrasound.startswith("igtl://")):
+            raise ConfigError(f"devices.ultrasound must be sim or igtl://host:port/Device, "
+                              f"got {self.ultrasound!r}")
 
     @property
     def any_simulated(self) -> bool:
-        return "sim" in (self.motion_port, self.force_port, self.camera)
+        return "sim" in (self.motion_port, self.force_port, self.camera, self.ultrasound)
 
 
 @dataclass(frozen=True)

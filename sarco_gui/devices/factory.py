@@ -16,9 +16,10 @@ from sarco_gui.core.frames import HandEye
 from sarco_gui.devices.camera import RealSenseCamera
 from sarco_gui.devices.force import ForceSensor
 from sarco_gui.devices.motion import MotionController
-from sarco_gui.devices.protocols import DepthCamera
+from sarco_gui.devices.protocols import DepthCamera, UltrasoundSource
 from sarco_gui.devices.sim.world import SimWorld
 from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.devices.ultrasound import IgtlUltrasound
 from sarco_gui.errors import DeviceError
 
 __all__ = ["DeviceSet", "DeviceStatus", "open_devices"]
@@ -42,13 +43,14 @@ class DeviceSet:
     motion: MotionController
     force: ForceSensor
     camera: DepthCamera
+    ultrasound: UltrasoundSource
     now: Callable[[], float]
     sleep: Callable[[float], None]
     world: SimWorld | None = None
     statuses: list[DeviceStatus] = field(default_factory=list)
 
     def close(self) -> None:
-        for d in (self.camera, self.force, self.motion):
+        for d in (self.ultrasound, self.camera, self.force, self.motion):
             try:
                 d.close()
             except Exception:  # noqa: BLE001 - closing must go on for the others
@@ -84,20 +86,25 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
     else:
         serial = cfg.camera.partition(":")[2] or None
         camera = RealSenseCamera(serial)
+    if cfg.ultrasound == "sim":
+        ultrasound = world.ultrasound
+    else:
+        ultrasound = _igtl(cfg.ultrasound, now)
     sim_of = {"motion": cfg.motion_port == "sim", "force": cfg.force_port == "sim",
-              "camera": cfg.camera == "sim"}
+              "camera": cfg.camera == "sim", "ultrasound": cfg.ultrasound == "sim"}
+    devices = (motion, force, camera, ultrasound)
     for name, dev in (("motion controller", motion), ("force/torque sensor", force),
-                      ("depth camera", camera)):
+                      ("depth camera", camera), ("ultrasound", ultrasound)):
         kind = dev.kind
         driver = getattr(dev, "driver", type(dev).__name__)
-        if sim_of[kind] and kind != "camera":
+        if sim_of[kind] and kind in ("motion", "force"):
             driver += " → firmware twin"
         try:
             dev.open()
             statuses.append(DeviceStatus(name, driver, dev.port, _state(dev, sleep), True))
         except DeviceError as exc:
             if not tolerate_failures:
-                for d in (motion, force, camera):
+                for d in devices:
                     try:
                         d.close()
                     except Exception:  # noqa: BLE001
@@ -106,7 +113,19 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
                     world.close()
                 raise
             statuses.append(DeviceStatus(name, driver, dev.port, f"FAILED: {exc}", False))
-    return DeviceSet(motion, force, camera, now, sleep, world, statuses)
+    return DeviceSet(motion, force, camera, ultrasound, now, sleep, world, statuses)
+
+
+def _igtl(spec: str, now) -> IgtlUltrasound:
+    """``igtl://host:port[/DeviceName]`` → an OpenIGTLink client."""
+    rest = spec.removeprefix("igtl://")
+    hostport, _, name = rest.partition("/")
+    host, _, port = hostport.partition(":")
+    try:
+        return IgtlUltrasound(host or "127.0.0.1", int(port or 18944), name or "Image", now=now)
+    except ValueError:
+        raise DeviceError(f"devices.ultrasound: bad OpenIGTLink address {spec!r} "
+                          "(expected igtl://host:port/DeviceName)") from None
 
 
 def _state(dev, sleep) -> str:
@@ -119,4 +138,8 @@ def _state(dev, sleep) -> str:
         if dev.latest is None:
             return "open, but no readings yet"
         return f"ok ({dev.frames} frames, Fy {dev.latest.fy:+.2f} N raw)"
+    if getattr(dev, "kind", "") == "ultrasound":
+        sleep(0.1)
+        n = len(dev.frames())
+        return f"ok ({n} frames in 0.1 s)" if n else "open, but no frames yet"
     return "ok"

@@ -14,8 +14,9 @@ import numpy as np
 from sarco_gui.devices.camera import CloudFrame
 from sarco_gui.devices.force_protocol import Wrench
 from sarco_gui.devices.motion_protocol import Status
+from sarco_gui.devices.ultrasound import UltrasoundFrame
 
-__all__ = ["DepthCamera", "ForceTorqueSensor", "MotionAxes"]
+__all__ = ["DepthCamera", "ForceTorqueSensor", "MotionAxes", "UltrasoundSource"]
 
 
 @runtime_checkable
@@ -61,3 +62,14 @@ class ForceTorqueSensor(Protocol):
 
     @property
     def latest(self) -> Wrench | None: ...
+
+
+@runtime_checkable
+class UltrasoundSource(Protocol):
+    kind: str
+    port: str
+
+    def open(self) -> None: ...
+    def close(self) -> None: ...
+    def frames(self) -> list[UltrasoundFrame]: ...
+    def age_s(self) -> float: ...

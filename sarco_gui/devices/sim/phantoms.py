@@ -18,7 +18,7 @@ import numpy as np
 
 from sarco_gui.errors import ConfigError
 
-__all__ = ["MODELS", "Block", "Ellipse", "Layer", "Model", "Tissue", "get_model"]
+__all__ = ["MODELS", "Ellipse", "Layer", "Model", "Slab", "Tissue", "get_model"]
 
 
 @dataclass(frozen=True)
@@ -103,12 +103,13 @@ class Tissue:
 
 GELATIN_3PCT = Tissue("3 % gelatin", echo=0.18, interface=0.0, k_n_per_mm15=0.6,
                       relax_fraction=0.2, relax_tau_s=2.0, attenuation_db_per_mm=0.03)
-BEAN_CURD = Tissue("bean curd", echo=0.55, interface=0.9, k_n_per_mm15=2.0,
+BEAN_CURD = Tissue("bean curd", echo=0.55, interface=0.9, k_n_per_mm15=6.0,
                    attenuation_db_per_mm=0.08)
 SKIN = Tissue("skin", echo=0.7, interface=1.0, k_n_per_mm15=0.9, attenuation_db_per_mm=0.1)
 FAT = Tissue("subcutaneous fat", echo=0.25, interface=0.5, attenuation_db_per_mm=0.05)
 MUSCLE_RF = Tissue("rectus femoris", echo=0.4, interface=0.8, attenuation_db_per_mm=0.07)
 MUSCLE_VI = Tissue("vastus intermedius", echo=0.35, interface=0.8, attenuation_db_per_mm=0.07)
+MUSCLE_DEEP = Tissue("deep muscle", echo=0.33, interface=0.3, attenuation_db_per_mm=0.07)
 BONE = Tissue("femur", echo=0.05, interface=1.0, k_n_per_mm15=50.0, attenuation_db_per_mm=2.0)
 PLASTIC = Tissue("plastic (piggy bank)", echo=0.02, interface=1.0, k_n_per_mm15=200.0,
                  attenuation_db_per_mm=3.0)
@@ -124,22 +125,38 @@ class Layer:
 
 
 @dataclass(frozen=True)
-class Block:
-    """A rectangular inclusion (the bean curd): in robot (x, y), axis-aligned after rotating by
-    ``rotation_deg`` about its centre, ``width_mm`` along the surface and ``thickness_mm`` deep."""
+class Slab:
+    """An inclusion laid in the mould's curve: the annular sector between ``depth_mm`` and
+    ``depth_mm + thickness_mm`` below a circle (cx, cy, radius), ``width_mm`` of arc long at its
+    middle, centred on the angle ``centre_deg`` (about (cx, cy), clockwise from vertical).
+
+    The bean curd is modelled this way, following the phantom's surface, so that a probe held
+    normal to the skin crosses it along its thickness at every angle of the sweep (the paper
+    measures 12.7 ± 0.35 mm over 71.5°, which a flat block under a tilting probe would not give).
+    """
 
     tissue: Tissue
     cx: float
     cy: float
-    width_mm: float
+    radius: float
+    depth_mm: float
     thickness_mm: float
-    rotation_deg: float = 0.0
+    width_mm: float
+    centre_deg: float = 0.0
+
+    @property
+    def half_angle_deg(self) -> float:
+        mid = self.radius - self.depth_mm - self.thickness_mm / 2
+        return math.degrees(self.width_mm / 2 / mid)
 
     def inside(self, x, y) -> np.ndarray:
-        c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
         dx, dy = np.asarray(x) - self.cx, np.asarray(y) - self.cy
-        u, v = c * dx + s * dy, -s * dx + c * dy
-        return (np.abs(u) <= self.width_mm / 2) & (np.abs(v) <= self.thickness_mm / 2)
+        rho = np.hypot(dx, dy)
+        ang = np.degrees(np.arctan2(dx, dy)) - self.centre_deg
+        ang = (ang + 180.0) % 360.0 - 180.0
+        outer = self.radius - self.depth_mm
+        return (rho <= outer) & (rho >= outer - self.thickness_mm) & \
+            (np.abs(ang) <= self.half_angle_deg)
 
 
 @dataclass(frozen=True)
@@ -155,7 +172,7 @@ class Model:
     outline: Ellipse
     surface: Tissue
     layers: tuple[Layer, ...] = ()
-    blocks: tuple[Block, ...] = ()
+    blocks: tuple[Slab, ...] = ()
     bones: tuple[tuple[Ellipse, Tissue], ...] = ()
     surface_roughness_mm: float = 0.0
     length_mm: float = 300.0
@@ -176,12 +193,12 @@ class Model:
 
 
 def _bean_curd() -> Model:
-    # Table 3: algebraic centre (16.932, −33.350), R 67.464 mm. The block: about 60 × 40 × 10 mm
-    # nominal, 12.7 mm measured; its upper face lies under the scanned arc (θ −41.5 … 30°).
+    # Table 3: algebraic centre (16.932, −33.350), R 67.464 mm. The bean curd: about
+    # 60 × 40 × 10 mm nominal, 12.7 mm measured, 8 mm under the gelatin surface, centred
+    # under the arc the paper scans (θ −41.5 … 30°, i.e. about −10° about the phantom centre).
     cx, cy, r = 16.932, -33.350, 67.5
-    depth_top = 8.0  # gelatin above the bean curd's upper face, at the top of the phantom
-    block = Block(BEAN_CURD, cx=cx, cy=cy + r - depth_top - 12.7 / 2, width_mm=60.0,
-                  thickness_mm=12.7)
+    depth_top = 8.0
+    block = Slab(BEAN_CURD, cx, cy, r, depth_top, 12.7, 60.0, centre_deg=-10.0)
     return Model("bean-curd", "bean-curd block (60 × 40 × 12.7 mm) in 3 % gelatin cast in the "
                  "piggy-bank mould, wet tissue on top (paper Figure 7, Table 3)",
                  Ellipse(cx, cy, r, r), GELATIN_3PCT, blocks=(block,),
@@ -202,7 +219,7 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
     # subject off-centre in the arch. Layer depths along the skin normal at the anterior thigh.
     a, b = 82.0, 66.0
     layers = (Layer(SKIN, 0.0, 1.5), Layer(FAT, 1.5, 11.0), Layer(MUSCLE_RF, 11.0, 29.0),
-              Layer(MUSCLE_VI, 29.0, 46.0))
+              Layer(MUSCLE_VI, 29.0, 46.0), Layer(MUSCLE_DEEP, 46.0, 500.0))
     femur = (Ellipse(cx + 4.0, cy - 8.0, 13.0, 13.0), BONE)
     return Model("thigh", "parametric human mid-thigh: skin, subcutaneous fat, rectus femoris, "
                  "vastus intermedius, femur; elliptical outline 164 × 132 mm, off-centre",

@@ -17,6 +17,7 @@ from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.force_firmware import ForceFirmware
 from sarco_gui.devices.sim.motion_firmware import MotionFirmware
 from sarco_gui.devices.sim.phantoms import Model, get_model
+from sarco_gui.devices.sim.ultrasound import SimulatedUltrasound
 from sarco_gui.errors import ConfigError
 
 __all__ = ["FAULTS", "SimWorld"]
@@ -54,6 +55,8 @@ class SimWorld:
         self.force = ForceFirmware(self.clock, self.model, self.probe_pose, seed=seed + 1)
         self.camera = SimulatedRealSense(self.clock, self.model, self.carriage, hand_eye,
                                          seed=seed + 2)
+        self.ultrasound = SimulatedUltrasound(self.clock, self.model, self.probe_pose,
+                                              seed=seed + 3)
         self.clock.start()
 
     @property
@@ -83,18 +86,20 @@ class SimWorld:
             self.motion.stall(kw.get("axis", "theta"))
         elif fault == "subject-moves":
             dx, dy = kw.get("shift_mm", (3.0, -2.0))
-            self.force.subject_shift_xy = self.camera.subject_shift_xy = (dx, dy)
+            for twin in (self.force, self.camera, self.ultrasound):
+                twin.subject_shift_xy = (dx, dy)
         elif fault == "camera-drop":
             self.camera.drop_next = kw.get("frames", 1)
         elif fault == "estop":
             self.motion._command("ESTOP", ())
         elif fault == "us-loss":
-            raise ConfigError("the ultrasound twin is not built yet (issue 3, next session)")
+            self.ultrasound.lost = True
         else:
             raise ConfigError(f"unknown fault {fault!r}: choose one of {', '.join(FAULTS)}")
 
     def close(self) -> None:
         self.clock.stop()
+        self.ultrasound.close()
         self.camera.close()
         self.force.close()
         self.motion.close()

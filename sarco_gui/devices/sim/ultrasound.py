@@ -1,0 +1,207 @@
+"""The ultrasound twin: B-mode frames of the phantom's cross-section under the probe.
+
+A 38 mm linear array, image depth configurable (default 60 mm). Each column is an A-line along
+the probe axis into the tissue. Along it the twin samples the *undeformed* model, compresses it
+under the probe's current indentation (soft tissue more than stiff: strain ∝ 1/stiffness over the
+first ``compress_depth_mm``), and renders speckle (Rayleigh, spatially correlated) scaled by each
+tissue's echogenicity, bright specular lines at tissue boundaries, two-way attenuation with
+partial time-gain compensation, and log compression to 8 bits. Columns not touching the skin
+(an air gap) are black. Every frame carries the ground-truth boundary depths per column.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter
+
+from sarco_gui.core.kinematics import ProbePose
+from sarco_gui.devices.sim.clock import SimClock
+from sarco_gui.devices.sim.phantoms import Model, Tissue
+from sarco_gui.devices.ultrasound import UltrasoundFrame
+
+__all__ = ["ProbeSpec", "SimulatedUltrasound", "render_frame"]
+
+
+@dataclass(frozen=True)
+class ProbeSpec:
+    width_mm: float = 38.0
+    depth_mm: float = 60.0
+    columns: int = 192
+    rows: int = 400
+    fps: float = 30.0
+    compress_depth_mm: float = 30.0  # tissue below this is not compressed by the probe
+    dynamic_range_db: float = 50.0
+    tgc_db_per_mm: float = 0.05  # time-gain compensation (two-way)
+
+    @property
+    def spacing_mm(self) -> tuple[float, float]:
+        return self.depth_mm / self.rows, self.width_mm / self.columns
+
+
+_STEP = 0.05  # mm: sampling of the undeformed A-lines
+
+
+def _tissues(model: Model) -> list[Tissue | None]:
+    out: list[Tissue | None] = [None, model.surface]
+    out += [layer.tissue for layer in model.layers]
+    out += [b.tissue for b in model.blocks]
+    out += [t for _, t in model.bones]
+    return out
+
+
+def _classify(model: Model, x, y, d) -> np.ndarray:
+    """Tissue index at points (x, y) lying d mm below the skin along the A-line (0 = none)."""
+    idx = np.where(model.outline.inside(x, y), 1, 0)
+    k = 2
+    for layer in model.layers:
+        idx = np.where((idx > 0) & (d >= layer.top_mm) & (d < layer.bottom_mm), k, idx)
+        k += 1
+    for b in model.blocks:
+        idx = np.where((idx > 0) & b.inside(x, y), k, idx)
+        k += 1
+    for e, _ in model.bones:
+        idx = np.where((idx > 0) & e.inside(x, y), k, idx)
+        k += 1
+    if model.name == "piggy-bank":  # a 2 mm plastic shell with air inside
+        idx = np.where(d > 2.0, 0, idx)
+    return idx
+
+
+def render_frame(model: Model, pose: ProbePose, spec: ProbeSpec = ProbeSpec(), rng=None,
+                 shift_xy=(0.0, 0.0)) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+    """Render one frame. Returns (uint8 image rows × columns, truth boundaries in mm per
+    column, indentation per column in mm)."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    ax, ay = pose.axis
+    ux, uy = pose.across
+    dz, dl = spec.spacing_mm
+    lat = (np.arange(spec.columns) + 0.5 - spec.columns / 2) * dl
+    fx = pose.x_mm + lat * ux - shift_xy[0]
+    fy = pose.y_mm + lat * uy - shift_xy[1]
+    ol = model.outline
+    inside = ol.inside(fx, fy)
+    out_s = ol.ray_hit(fx, fy, ax, ay)  # from inside: distance out to the surface
+    in_s = ol.ray_hit(fx, fy, -ax, -ay)  # from outside: gap down to the surface
+    delta = np.where(inside, out_s, -in_s)  # local indentation (negative: air gap)
+    contact = np.isfinite(delta) & (delta > 0)
+    delta = np.where(contact, delta, 0.0)
+    tissues = _tissues(model)
+    n0 = int(math.ceil((spec.depth_mm + delta.max() + 1.0) / _STEP))
+    d0 = np.arange(n0) * _STEP
+    sx, sy = fx + delta * ax, fy + delta * ay  # undeformed surface point of each column
+    px = sx[:, None] - d0[None, :] * ax
+    py = sy[:, None] - d0[None, :] * ay
+    tid = _classify(model, px, py, d0[None, :])  # (columns, n0)
+    k = np.array([t.k_n_per_mm15 if t else np.inf for t in tissues])
+    compliance = np.where(d0[None, :] < spec.compress_depth_mm, 1.0 / k[tid], 0.0)
+    eps0 = delta / np.maximum(compliance.sum(axis=1) * _STEP, 1e-12)
+    squeeze = np.cumsum(compliance * eps0[:, None], axis=1) * _STEP
+    d_img = d0[None, :] - squeeze  # image depth of each undeformed sample
+    rows = (np.arange(spec.rows) + 0.5) * dz
+    truth = _truth(tissues, tid, d_img, contact)
+    img_tid = np.zeros((spec.rows, spec.columns), dtype=np.int64)
+    for j in np.flatnonzero(contact):
+        pos = np.clip(np.searchsorted(d_img[j], rows), 0, n0 - 1)
+        img_tid[:, j] = tid[j, pos]
+    echo = 0.1 * np.array([t.echo if t else 0.0 for t in tissues])[img_tid]
+    att = np.array([t.attenuation_db_per_mm if t else 0.0 for t in tissues])[img_tid]
+    speckle = rng.rayleigh(1.0, img_tid.shape)
+    speckle = gaussian_filter(speckle, sigma=(1.2, 1.0))
+    speckle /= speckle.mean()
+    amp = echo * speckle
+    # specular reflection where the tissue changes: as bright as the brighter side's interface
+    strength = np.array([t.interface if t else 0.0 for t in tissues])
+    iface = np.zeros(img_tid.shape)
+    iface[1:] = np.where(img_tid[1:] != img_tid[:-1],
+                         np.maximum(strength[img_tid[1:]], strength[img_tid[:-1]]), 0.0)
+    iface = gaussian_filter(iface, sigma=(1.0, 0.6)) * 0.6
+    amp = amp + iface * (0.7 + 0.6 * rng.random(iface.shape))
+    loss_db = 2.0 * np.cumsum(att, axis=0) * dz - spec.tgc_db_per_mm * rows[:, None]
+    amp = amp * 10.0 ** (-np.maximum(loss_db, 0.0) / 20.0)
+    amp[:, ~contact] = 0.0
+    db = 20.0 * np.log10(amp + 1e-6)
+    img = np.clip(255.0 * (db + spec.dynamic_range_db) / spec.dynamic_range_db, 0, 255)
+    return img.astype(np.uint8), truth, delta
+
+
+def _truth(tissues, tid, d_img, contact) -> dict[str, np.ndarray]:
+    """Image depth (mm) of the first boundary into and out of every tissue, per column."""
+    cols = tid.shape[0]
+    out: dict[str, np.ndarray] = {}
+    ch = tid[:, 1:] != tid[:, :-1]
+    for j in np.flatnonzero(contact):
+        for i in np.flatnonzero(ch[j]):
+            below, above = tissues[tid[j, i + 1]], tissues[tid[j, i]]
+            depth = 0.5 * (d_img[j, i] + d_img[j, i + 1])
+            if below is not None:
+                key = f"{below.name} top"
+                arr = out.setdefault(key, np.full(cols, np.nan))
+                if np.isnan(arr[j]):
+                    arr[j] = depth
+            if above is not None and above is not tissues[1]:
+                key = f"{above.name} bottom"
+                arr = out.setdefault(key, np.full(cols, np.nan))
+                if np.isnan(arr[j]):
+                    arr[j] = depth
+    return out
+
+
+class SimulatedUltrasound:
+    """Streams rendered frames at ``spec.fps`` of simulated time into a queue."""
+
+    kind = "ultrasound"
+    driver = "simulated linear array (B-mode twin)"
+    port = "in-process"
+
+    def __init__(self, clock: SimClock, model: Model, pose: Callable[[], ProbePose],
+                 spec: ProbeSpec = ProbeSpec(), seed: int = 3, queue: int = 256) -> None:
+        self.clock, self.model, self.pose, self.spec = clock, model, pose, spec
+        self.rng = np.random.default_rng(seed)
+        self.subject_shift_xy = (0.0, 0.0)
+        self.lost = False  # fault: the stream stops
+        self.streaming = False
+        self._queue: deque[UltrasoundFrame] = deque(maxlen=queue)
+        self._next = 0.0
+        self._count = 0
+        self._last_at: float | None = None
+
+    def open(self) -> None:
+        self.streaming = True
+        self._next = self.clock.now()
+        self.clock.register(self._step)
+
+    def _step(self, t: float, dt: float) -> None:
+        if not self.streaming or t + 1e-9 < self._next:
+            return
+        self._next += 1.0 / self.spec.fps
+        if self.lost:
+            return
+        self._queue.append(self.grab(t))
+        self._last_at = t
+
+    def grab(self, t: float | None = None) -> UltrasoundFrame:
+        """Render a frame now (also used by tests)."""
+        img, truth, _ = render_frame(self.model, self.pose(), self.spec, self.rng,
+                                     self.subject_shift_xy)
+        frame = UltrasoundFrame(img, self.spec.spacing_mm, self.clock.now() if t is None else t,
+                                self._count, truth)
+        self._count += 1
+        return frame
+
+    def frames(self) -> list[UltrasoundFrame]:
+        out = []
+        while self._queue:
+            out.append(self._queue.popleft())
+        return out
+
+    def age_s(self) -> float:
+        return float("inf") if self._last_at is None else self.clock.now() - self._last_at
+
+    def close(self) -> None:
+        self.streaming = False
+        self.clock.unregister(self._step)
