@@ -41,3 +41,14 @@ def test_bad_speed_is_one_line(tmp_path, capsys):
     rc = main(["devices", "--speed", "fast"])
     err = capsys.readouterr().err
     assert rc == 2 and "--speed" in err and err.count("\n") == 1
+
+
+def test_devices_check_reports_missing_real_hardware(tmp_path, capsys):
+    cfg = tmp_path / "real.toml"
+    cfg.write_text('[devices]\nmotion_port = "/dev/ttyNOPE0"\nforce_port = "/dev/ttyNOPE1"\n'
+                   'camera = "realsense"\nultrasound = "igtl://127.0.0.1:1"\n')
+    rc = main(["devices", "--real", "--config", str(cfg), "--check"])
+    out = capsys.readouterr().out
+    assert rc == 1
+    assert out.count("FAILED") == 4
+    assert "cannot open serial port /dev/ttyNOPE0" in out and "no RealSense camera" in out

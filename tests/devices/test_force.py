@@ -104,3 +104,20 @@ def test_force_spike_and_dropout_faults(sim_devices):
     assert d.force.age_s() >= 0.19
     d.sleep(0.2)
     assert d.force.age_s() < 0.01
+
+
+def test_subject_moving_changes_the_contact(sim_devices):
+    d = homed(sim_devices)
+    ol = d.world.model.outline
+    theta = float(np.degrees(np.arctan2(-ol.cx, -ol.cy)))
+    r_surface = ol.a - float(np.hypot(ol.cx, ol.cy))
+    d.motion.move(theta=theta, psi=0.0, z=150, r=r_surface - 2.0)
+    d.motion.wait_idle()
+    d.sleep(1.0)
+    before = d.world.force.last_indentation_mm
+    # the subject shifts 3 mm towards the probe along its axis: 3 mm deeper
+    t = np.deg2rad(theta)
+    d.world.inject("subject-moves", shift_mm=(3.0 * np.sin(t), 3.0 * np.cos(t)))
+    d.sleep(0.1)
+    assert d.world.force.last_indentation_mm == pytest.approx(before + 3.0, abs=0.05)
+    assert d.force.latest.fy > 2.0  # a jump the engine's subject-moved check can see

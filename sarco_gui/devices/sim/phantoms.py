@@ -151,12 +151,15 @@ class Slab:
 
     def inside(self, x, y) -> np.ndarray:
         dx, dy = np.asarray(x) - self.cx, np.asarray(y) - self.cy
-        rho = np.hypot(dx, dy)
-        ang = np.degrees(np.arctan2(dx, dy)) - self.centre_deg
-        ang = (ang + 180.0) % 360.0 - 180.0
         outer = self.radius - self.depth_mm
-        return (rho <= outer) & (rho >= outer - self.thickness_mm) & \
-            (np.abs(ang) <= self.half_angle_deg)
+        r2 = dx * dx + dy * dy
+        out = (r2 <= outer * outer) & (r2 >= (outer - self.thickness_mm) ** 2)
+        sel = np.flatnonzero(out)  # the angle only where the radius already fits (cheaper)
+        ang = np.degrees(np.arctan2(dx.reshape(-1)[sel], dy.reshape(-1)[sel])) - self.centre_deg
+        ok = np.abs((ang + 180.0) % 360.0 - 180.0) <= self.half_angle_deg
+        flat = out.reshape(-1)
+        flat[sel] = ok
+        return out
 
 
 @dataclass(frozen=True)
