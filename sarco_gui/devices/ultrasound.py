@@ -25,6 +25,7 @@ __all__ = ["IgtlUltrasound", "UltrasoundFrame", "import_frames"]
 
 log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".wmv", ".mpg", ".mpeg")
 
 
 @dataclass(frozen=True)
@@ -143,26 +144,30 @@ def _to_uint8(img: np.ndarray) -> np.ndarray:
 
 def import_frames(path: str | Path, spacing_mm: tuple[float, float],
                   fps: float = 30.0) -> list[UltrasoundFrame]:
-    """Frames saved by vendor software: a folder of images, in file-name order.
+    """Frames saved by vendor software: a folder of images (in file-name order) or a video.
 
-    Saved images carry no pixel spacing, so the caller gives it (axial, lateral mm/px), as read
-    off the scanner's depth setting. Timestamps are index / fps.
+    Saved frames carry no pixel spacing, so the caller gives it (axial, lateral mm/px), as read
+    off the scanner's depth setting. Timestamps are index / fps for images, and the video's own
+    presentation times for a video.
 
     Raises
     ------
     InputFileError
-        Not a folder, no images in it, or an image that cannot be read.
+        Not a folder or video, no frames in it, or a frame that cannot be read.
     """
     from PIL import Image, UnidentifiedImageError  # noqa: PLC0415
 
     p = Path(path)
+    if not (spacing_mm[0] > 0 and spacing_mm[1] > 0):
+        raise InputFileError(f"pixel spacing must be positive, got {spacing_mm}")
+    if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES:
+        return _import_video(p, tuple(spacing_mm))
     if not p.is_dir():
-        raise InputFileError("expected a folder of frames (PNG, TIFF, BMP or JPEG images)")
+        raise InputFileError("expected a folder of images or a video "
+                             f"({', '.join(VIDEO_SUFFIXES)})")
     files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
     if not files:
         raise InputFileError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in the folder")
-    if not (spacing_mm[0] > 0 and spacing_mm[1] > 0):
-        raise InputFileError(f"pixel spacing must be positive, got {spacing_mm}")
     out = []
     for i, f in enumerate(files):
         try:
@@ -171,4 +176,22 @@ def import_frames(path: str | Path, spacing_mm: tuple[float, float],
         except (UnidentifiedImageError, OSError) as exc:
             raise InputFileError(f"{f.name}: not a readable image ({exc})") from None
         out.append(UltrasoundFrame(arr, tuple(spacing_mm), i / fps, i))
+    return out
+
+
+def _import_video(path: Path, spacing_mm: tuple[float, float]) -> list[UltrasoundFrame]:
+    import av  # noqa: PLC0415
+
+    out = []
+    try:
+        with av.open(str(path)) as container:
+            if not container.streams.video:
+                raise InputFileError("the file has no video stream")
+            for i, frame in enumerate(container.decode(video=0)):
+                t = float(frame.time) if frame.time is not None else float(i)
+                out.append(UltrasoundFrame(frame.to_ndarray(format="gray"), spacing_mm, t, i))
+    except av.error.FFmpegError as exc:
+        raise InputFileError(f"cannot decode the video ({exc})") from None
+    if not out:
+        raise InputFileError("the video has no frames")
     return out

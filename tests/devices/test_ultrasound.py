@@ -163,3 +163,24 @@ def test_import_frames_from_a_folder(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputFileError, match="no images"):
         import_frames(tmp_path / "empty", (0.1, 0.2))
+
+
+def test_import_frames_from_a_video(tmp_path):
+    import av
+
+    path = tmp_path / "scan.mkv"
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("ffv1", rate=10)
+        s.width, s.height, s.pix_fmt = 32, 24, "gray"
+        for i in range(5):
+            for p in s.encode(av.VideoFrame.from_ndarray(np.full((24, 32), 40 * i, np.uint8),
+                                                         format="gray")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+    frames = import_frames(path, (0.15, 0.2))
+    assert [int(f.image[0, 0]) for f in frames] == [0, 40, 80, 120, 160]
+    assert frames[3].timestamp_s == pytest.approx(0.3)
+    (tmp_path / "junk.mp4").write_bytes(b"\x00" * 100)
+    with pytest.raises(InputFileError, match="cannot decode"):
+        import_frames(tmp_path / "junk.mp4", (0.15, 0.2))
