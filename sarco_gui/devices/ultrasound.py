@@ -21,7 +21,7 @@ import numpy as np
 
 from sarco_gui.errors import DeviceError, InputFileError
 
-__all__ = ["IgtlUltrasound", "UltrasoundFrame", "import_frames"]
+__all__ = ["FrameQueue", "IgtlUltrasound", "UltrasoundFrame", "import_frames"]
 
 log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
@@ -51,6 +51,33 @@ class UltrasoundFrame:
         return self.image.shape[1] * self.spacing_mm[1]
 
 
+class FrameQueue:
+    """Frames waiting for the host, oldest first, bounded (the oldest are dropped, counted)."""
+
+    def __init__(self, now: Callable[[], float], maxlen: int = 512) -> None:
+        self.now = now
+        self._q: deque[UltrasoundFrame] = deque(maxlen=maxlen)
+        self.dropped = 0
+        self.last_at: float | None = None
+
+    def push(self, frame: UltrasoundFrame) -> None:
+        if len(self._q) == self._q.maxlen:
+            self.dropped += 1
+        self._q.append(frame)
+        self.last_at = self.now()
+
+    def drain(self) -> list[UltrasoundFrame]:
+        """Every frame queued since the last call, oldest first."""
+        out = []
+        while self._q:
+            out.append(self._q.popleft())
+        return out
+
+    def age_s(self) -> float:
+        """Time since the newest frame arrived (inf before the first)."""
+        return float("inf") if self.last_at is None else self.now() - self.last_at
+
+
 class IgtlUltrasound:
     """OpenIGTLink IMAGE client (e.g. PLUS server on port 18944)."""
 
@@ -63,14 +90,12 @@ class IgtlUltrasound:
         self.host, self.igtl_port, self.device_name = host, port, device_name
         self.now = now
         self.connect_timeout_s = connect_timeout_s
-        self._queue: deque[UltrasoundFrame] = deque(maxlen=queue)
+        self.queue = FrameQueue(now, queue)
         self._client = None
         self._thread: threading.Thread | None = None
         self._running = False
         self._last_ts = None
         self._count = 0
-        self._last_at: float | None = None
-        self.dropped = 0
 
     @property
     def port(self) -> str:
@@ -109,22 +134,16 @@ class IgtlUltrasound:
             raise ValueError(f"expected a 2D image, got shape {img.shape}")
         m = np.asarray(msg.ijk_to_world_matrix, dtype=float)
         lateral, axial = (float(np.linalg.norm(m[:3, i])) for i in (0, 1))
-        if len(self._queue) == self._queue.maxlen:
-            self.dropped += 1
-        self._queue.append(UltrasoundFrame(_to_uint8(img), (axial or 1.0, lateral or 1.0),
-                                           float(msg.timestamp), self._count))
+        self.queue.push(UltrasoundFrame(_to_uint8(img), (axial or 1.0, lateral or 1.0),
+                                        float(msg.timestamp), self._count))
         self._count += 1
-        self._last_at = self.now()
 
     def frames(self) -> list[UltrasoundFrame]:
         """Every frame received since the last call, oldest first."""
-        out = []
-        while self._queue:
-            out.append(self._queue.popleft())
-        return out
+        return self.queue.drain()
 
     def age_s(self) -> float:
-        return float("inf") if self._last_at is None else self.now() - self._last_at
+        return self.queue.age_s()
 
     def close(self) -> None:
         self._running = False

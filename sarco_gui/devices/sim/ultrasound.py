@@ -12,7 +12,6 @@ partial time-gain compensation, and log compression to 8 bits. Columns not touch
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,7 +21,7 @@ from scipy.ndimage import gaussian_filter
 from sarco_gui.core.kinematics import ProbePose
 from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.phantoms import Model, Tissue
-from sarco_gui.devices.ultrasound import UltrasoundFrame
+from sarco_gui.devices.ultrasound import FrameQueue, UltrasoundFrame
 
 __all__ = ["ProbeSpec", "SimulatedUltrasound", "render_frame"]
 
@@ -165,10 +164,9 @@ class SimulatedUltrasound:
         self.subject_shift_xy = (0.0, 0.0)
         self.lost = False  # fault: the stream stops
         self.streaming = False
-        self._queue: deque[UltrasoundFrame] = deque(maxlen=queue)
+        self.queue = FrameQueue(clock.now, queue)
         self._next = 0.0
         self._count = 0
-        self._last_at: float | None = None
 
     def open(self) -> None:
         self.streaming = True
@@ -181,8 +179,7 @@ class SimulatedUltrasound:
         self._next += 1.0 / self.spec.fps
         if self.lost:
             return
-        self._queue.append(self.grab(t))
-        self._last_at = t
+        self.queue.push(self.grab(t))
 
     def grab(self, t: float | None = None) -> UltrasoundFrame:
         """Render a frame now (also used by tests)."""
@@ -194,13 +191,10 @@ class SimulatedUltrasound:
         return frame
 
     def frames(self) -> list[UltrasoundFrame]:
-        out = []
-        while self._queue:
-            out.append(self._queue.popleft())
-        return out
+        return self.queue.drain()
 
     def age_s(self) -> float:
-        return float("inf") if self._last_at is None else self.clock.now() - self._last_at
+        return self.queue.age_s()
 
     def close(self) -> None:
         self.streaming = False
