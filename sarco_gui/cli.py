@@ -77,7 +77,36 @@ def build_parser() -> argparse.ArgumentParser:
                      help="folder to write the clouds to (created)")
     cap.add_argument("--json", action="store_true", help="print one JSON object")
     cap.set_defaults(func=cmd_capture)
+
+    scan = sub.add_parser("scan", help="run the whole scan headless and save the session",
+                          description="Connect, home, capture, fit, approach, sweep the arcs "
+                          "at constant force, retract, return home; the session is written to "
+                          "DIR as it happens. Exit 0 when the scan reaches Done.")
+    _device_args(scan)
+    scan.add_argument("--out", type=Path, required=True, metavar="DIR",
+                      help="session folder to create (must not exist or be empty)")
+    scan.add_argument("--mode", choices=("continuous", "stepwise"), default=None,
+                      help="sweep mode (default from the configuration: continuous)")
+    scan.add_argument("--subject", default="anonymous", help="subject pseudonym")
+    scan.add_argument("--operator", default="", help="operator name")
+    scan.add_argument("--fault", choices=FAULT_CHOICES, default=None,
+                      help="inject a simulated fault where it matters, to rehearse a safety "
+                           "path")
+    scan.add_argument("--json", action="store_true", help="print the summary as JSON")
+    scan.set_defaults(func=cmd_scan)
+
+    ses = sub.add_parser("session", help="inspect saved sessions")
+    ses_sub = ses.add_subparsers(dest="session_command", metavar="ACTION", parser_class=_Parser)
+    ses_sub.required = True
+    summ = ses_sub.add_parser("summary", help="summarise a session folder from its files")
+    summ.add_argument("file", metavar="DIR", type=Path, help="session folder")
+    summ.add_argument("--json", action="store_true", help="print one JSON object")
+    summ.set_defaults(func=cmd_session_summary)
     return parser
+
+
+FAULT_CHOICES = ("serial-unplug", "force-spike", "force-dropout", "axis-stall", "subject-moves",
+                 "camera-drop", "us-loss", "estop")
 
 
 def _device_args(p: argparse.ArgumentParser) -> None:
@@ -141,7 +170,10 @@ def cmd_devices(args: argparse.Namespace) -> int:
 
 
 def _progress_printer(enabled: bool):
-    last = {"stage": None}
+    """A progress bar on a terminal; otherwise one line per new stage or 10 % of progress."""
+    import re  # noqa: PLC0415
+
+    last = {"kind": None, "tenth": -1}
     tty = sys.stderr.isatty()
 
     def show(stage: str, fraction: float) -> None:
@@ -151,9 +183,11 @@ def _progress_printer(enabled: bool):
             bar = "#" * int(30 * fraction)
             sys.stderr.write(f"\r[{bar:<30}] {100 * fraction:3.0f}%  {stage:<40}")
             sys.stderr.flush()
-        elif stage != last["stage"]:
-            print(f"sarco: {stage}", file=sys.stderr)
-        last["stage"] = stage
+            return
+        kind, tenth = re.sub(r"[-+\d.]+", "#", stage), int(10 * fraction)
+        if kind != last["kind"] or tenth != last["tenth"]:
+            print(f"sarco: {100 * fraction:3.0f}% {stage}", file=sys.stderr)
+        last.update(kind=kind, tenth=tenth)
     return show
 
 
@@ -221,6 +255,50 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_scan(args: argparse.Namespace) -> int:
+    from sarco_gui.cloudtools import preload  # noqa: PLC0415
+    from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
+    from sarco_gui.engine.faults import FaultInjector  # noqa: PLC0415
+    from sarco_gui.engine.scan_run import run_scan  # noqa: PLC0415
+    from sarco_gui.store.summary import format_summary, summarize  # noqa: PLC0415
+
+    cfg, speed = _config_and_devices(args)
+    if args.mode:
+        cfg = _replace(cfg, scan=_replace(cfg.scan, mode=args.mode))
+    if args.out.exists() and any(args.out.iterdir()):
+        raise _UsageError(f"{args.out}: the session folder exists and is not empty")
+    if args.fault and not cfg.devices.any_simulated:
+        raise _UsageError("--fault needs the simulated device (--sim)")
+    progress = _progress_printer(not args.json)
+    preload()
+    devs = open_devices(cfg.devices, speed=speed, phantom=args.phantom, hand_eye=cfg.hand_eye)
+    try:
+        injector = FaultInjector(devs.world, args.fault) if args.fault else None
+        engine = run_scan(devs, cfg, args.out, subject=args.subject, operator=args.operator,
+                          progress=progress, injector=injector)
+    finally:
+        devs.close()
+    if sys.stderr.isatty() and not args.json:
+        sys.stderr.write("\n")
+    summary = summarize(args.out)
+    if injector is not None:
+        summary["injected_fault"] = injector.report()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_summary(args.out, summary))
+    state, reason = engine.outcome
+    return 0 if state == "done" else (3 if state == "aborted" else 4)
+
+
+def cmd_session_summary(args: argparse.Namespace) -> int:
+    from sarco_gui.store.summary import format_summary, summarize  # noqa: PLC0415
+
+    summary = summarize(args.file)
+    print(json.dumps(summary, indent=2) if args.json else format_summary(args.file, summary))
+    return 0
+
+
 def format_fit_table(path: Path, out: dict) -> str:
     """The readable table of ``sarco fit``."""
     head = (f"{path}: {out['n_points']} points, {len(out['arcs'])} arc(s), "
@@ -260,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except SarcoError as exc:
         where = f"{args.file}: " if getattr(args, "file", None) else ""
-        if getattr(args, "func", None) is cmd_capture or getattr(args, "func", None) is cmd_devices:
+        if getattr(args, "func", None) in (cmd_capture, cmd_devices, cmd_scan):
             where = ""
         print(f"sarco: error: {where}{exc}", file=sys.stderr)
         return EXIT_USAGE

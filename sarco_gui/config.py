@@ -31,7 +31,7 @@ from pathlib import Path
 from sarco_gui.core.frames import HandEye
 from sarco_gui.errors import ConfigError
 
-__all__ = ["CaptureConfig", "Config", "DevicesConfig", "FitConfig", "load_config"]
+__all__ = ["CaptureConfig", "Config", "DevicesConfig", "FitConfig", "ScanConfig", "load_config"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,43 @@ class FitConfig:
 
 
 @dataclass(frozen=True)
+class ScanConfig:
+    """The sweep, the force control and the safety limits (paper: 2.5 N, 0.5° steps,
+    θ −41.5 … 30°)."""
+
+    force_setpoint_n: float = 2.5
+    force_soft_limit_n: float = 6.0  # warn and slow down above this
+    force_hard_limit_n: float = 10.0  # retract at once and fault above this
+    mode: str = "continuous"  # or "stepwise" (the paper's θ → ψ → r sequence)
+    theta_start_deg: float = -41.5
+    theta_end_deg: float = 30.0
+    theta_step_deg: float = 0.5  # stepwise step; continuous mode: the planned path's spacing
+    sweep_speed_deg_s: float = 1.25  # continuous mode: 71.5° in about 57 s
+    control_period_s: float = 0.01
+    watchdog_s: float = 0.1  # no data from a device for this long → fault and retract
+    approach_standoff_mm: float = 6.0  # start the approach this far outside the fitted arc
+    approach_speed_mm_s: float = 3.0
+    contact_threshold_n: float = 0.4
+    settle_tolerance_n: float = 0.15  # force within this of the set point ...
+    settle_time_s: float = 0.3  # ... for this long counts as settled
+    lift_off_mm: float = 10.0  # how far r backs off when pausing
+    subject_jump_n: float = 1.5  # a force step this large within 50 ms: the subject moved
+    max_path_deviation_mm: float = 6.0  # r needed by the force loop vs the fitted arc
+    headless_pause_aborts: bool = True  # no operator to resume: a pause ends the run
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("continuous", "stepwise"):
+            raise ConfigError(f"scan.mode must be continuous or stepwise, got {self.mode!r}")
+        _positive(self, "force_setpoint_n", "force_soft_limit_n", "force_hard_limit_n",
+                  "theta_step_deg", "sweep_speed_deg_s", "control_period_s", "watchdog_s")
+        if not self.force_setpoint_n < self.force_soft_limit_n < self.force_hard_limit_n:
+            raise ConfigError("scan: need force_setpoint_n < force_soft_limit_n < "
+                              "force_hard_limit_n")
+        if self.theta_start_deg >= self.theta_end_deg:
+            raise ConfigError("scan: need theta_start_deg < theta_end_deg")
+
+
+@dataclass(frozen=True)
 class DevicesConfig:
     """Which devices to use: ``"sim"`` for the simulated twin (the default), else the real one.
 
@@ -96,6 +133,7 @@ class DevicesConfig:
     motion_baud: int = 921_600
     force_baud: int = 921_600
     phantom: str = "bean-curd"  # what the simulated device has in its arch
+    sim_ultrasound_fps: float = 10.0  # the twin's frame rate (real scanners: 20 – 60)
 
     def __post_init__(self) -> None:
         if not (self.camera == "sim" or self.camera.split(":")[0] == "realsense"):
@@ -118,6 +156,7 @@ class Config:
     fit: FitConfig = field(default_factory=FitConfig)
     hand_eye: HandEye = field(default_factory=HandEye)
     devices: DevicesConfig = field(default_factory=DevicesConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
 
 
 def _positive(obj, *names: str) -> None:

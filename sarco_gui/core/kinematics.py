@@ -48,3 +48,53 @@ def probe_pose(theta_deg: float, r_mm: float, psi_deg: float, z_mm: float = 0.0)
     """Forward kinematics: the probe pose for axis positions (θ, r, ψ, z)."""
     t = math.radians(theta_deg)
     return ProbePose(r_mm * math.sin(t), r_mm * math.cos(t), z_mm, theta_deg + psi_deg)
+
+
+@dataclass(frozen=True)
+class ArcTarget:
+    """Axis positions that put the probe face on a fitted arc, normal to it.
+
+    ``alpha_deg`` is the contact point's angle about the arc's centre (the probe axis angle φ),
+    ``dpsi_dtheta`` and ``dr_dtheta`` the path's Jacobian: how ψ and r must change per degree
+    of θ to stay normal and on the arc (the continuous sweep's feed-forward).
+    """
+
+    theta_deg: float
+    r_mm: float
+    psi_deg: float
+    alpha_deg: float
+    dpsi_dtheta: float
+    dr_dtheta: float
+
+
+def _face_on_ray(theta_deg: float, cx: float, cy: float, rho: float) -> tuple[float, float]:
+    """Where the ray from the arch centre at θ crosses the circle (cx, cy, rho) farthest out:
+    returns (distance along the ray, angle about (cx, cy) in degrees)."""
+    t = math.radians(theta_deg)
+    ux, uy = math.sin(t), math.cos(t)
+    b = ux * cx + uy * cy  # |F|² − 2 F·C + |C|² = ρ² with F = s u
+    disc = b * b - (cx * cx + cy * cy - rho * rho)
+    if disc < 0:
+        raise ValueError(f"θ = {theta_deg:g}° does not meet the arc (ray misses the circle)")
+    s = b + math.sqrt(disc)
+    fx, fy = s * ux, s * uy
+    return s, math.degrees(math.atan2(fx - cx, fy - cy))
+
+
+def arc_target(theta_deg: float, cx: float, cy: float, radius: float,
+               indentation_mm: float = 0.0) -> ArcTarget:
+    """Inverse kinematics on a fitted arc (see docs/kinematics.md).
+
+    For the carriage at θ, the probe face centre must sit on the arc's circle shrunk by the
+    indentation (radius − δ), on the ray at θ from the arch centre (the radial axis moves the
+    probe only along that ray), and the probe axis must point along the arc's normal there:
+    φ = α, so ψ = α − θ. The derivatives come from differentiating the ray–circle intersection.
+    """
+    rho = radius - indentation_mm
+    s, alpha = _face_on_ray(theta_deg, cx, cy, rho)
+    # d/dθ by central differences of the closed form (exact to ~1e-9 for smooth arcs)
+    h = 1e-4
+    s1, a1 = _face_on_ray(theta_deg + h, cx, cy, rho)
+    s0, a0 = _face_on_ray(theta_deg - h, cx, cy, rho)
+    da = ((a1 - a0 + 180.0) % 360.0 - 180.0) / (2 * h)
+    return ArcTarget(theta_deg, s, alpha - theta_deg, alpha, da - 1.0, (s1 - s0) / (2 * h))

@@ -65,7 +65,8 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
     in ``statuses`` instead of raising (for ``sarco devices --check``)."""
     world = None
     if cfg.any_simulated:
-        world = SimWorld(phantom or cfg.phantom, speed, hand_eye=hand_eye)
+        world = SimWorld(phantom or cfg.phantom, speed, hand_eye=hand_eye,
+                         ultrasound_fps=cfg.sim_ultrasound_fps)
     now = world.clock.now if world else time.monotonic
     sleep = world.clock.sleep if world else time.sleep
     statuses: list[DeviceStatus] = []
@@ -78,9 +79,13 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
                               now=now, sleep=sleep)
     force = ForceSensor(SerialTransport(port(cfg.force_port, world.force.port)
                                         if world else cfg.force_port, cfg.force_baud), now=now)
-    if world is not None:  # lockstep: the host takes each step's bytes before time moves on
-        world.clock.register_sync(motion.transport.wait_idle)
-        world.clock.register_sync(force.transport.wait_idle)
+    if world is not None and world.clock.lockstep:
+        # the host handles each step's bytes before simulated time moves on
+        for tr, fw in ((motion.transport, world.motion), (force.transport, world.force)):
+            if tr.port == fw.port:
+                world.clock.unregister(fw.wait_drained)
+                world.clock.register_sync(lambda tr=tr, fw=fw: tr.wait_received(
+                    lambda: fw.bytes_out))
     if cfg.camera == "sim":
         camera = world.camera
     else:
@@ -139,7 +144,8 @@ def _state(dev, sleep) -> str:
             return "open, but no readings yet"
         return f"ok ({dev.frames} frames, Fy {dev.latest.fy:+.2f} N raw)"
     if getattr(dev, "kind", "") == "ultrasound":
-        sleep(0.1)
+        dev.frames()
+        sleep(0.5)
         n = len(dev.frames())
-        return f"ok ({n} frames in 0.1 s)" if n else "open, but no frames yet"
+        return f"ok ({2 * n} frames/s)" if n else "open, but no frames yet"
     return "ok"

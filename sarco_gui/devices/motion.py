@@ -47,7 +47,8 @@ class MotionController:
     now : callable
         Clock used to time-stamp status arrival (the simulated clock for the twin).
     reply_timeout_s : float
-        Wall-clock wait for a reply before one retry and then :class:`DeviceError`.
+        Wall-clock wait for a reply before one retry and then :class:`DeviceError`. A reply
+        takes about a millisecond on a serial line, so a lost line is known within 0.2 s.
     """
 
     kind = "motion"
@@ -55,7 +56,7 @@ class MotionController:
 
     def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 reply_timeout_s: float = 0.5) -> None:
+                 reply_timeout_s: float = 0.1) -> None:
         self.transport = transport
         self.now = now
         self.sleep = sleep

@@ -41,7 +41,7 @@ class SerialTransport:
         self._on_lost: Callable[[Exception], None] | None = None
         self._wlock = threading.Lock()
         self.connected = False
-        self._busy = False
+        self.bytes_in = 0  # bytes received and handed to the driver
 
     def open(self, on_data: Callable[[bytes], None],
              on_lost: Callable[[Exception], None] | None = None) -> None:
@@ -62,7 +62,6 @@ class SerialTransport:
         while self.connected and ser is not None:
             try:
                 data = ser.read(max(1, ser.in_waiting))
-                self._busy = bool(data)
             except (serial.SerialException, OSError, TypeError) as exc:
                 if self.connected:
                     self.connected = False
@@ -76,20 +75,16 @@ class SerialTransport:
                 except Exception:  # noqa: BLE001 - a driver bug must not kill the reader
                     log.exception("driver callback failed on %d bytes from %s", len(data),
                                   self.port)
-            self._busy = False
+                self.bytes_in += len(data)
 
-    def wait_idle(self, timeout_s: float = 0.05) -> None:
-        """Wait (wall clock) until every received byte has been handed to the driver. The
-        simulated clock calls this in lockstep mode so the host is never behind the twin."""
+    def wait_received(self, total: Callable[[], int], timeout_s: float = 1.0) -> None:
+        """Wait (wall clock) until ``bytes_in`` reaches ``total()``: the lockstep clock calls
+        this so the driver has handled every byte a twin wrote before time moves on."""
         deadline = time.monotonic() + timeout_s
-        while self.connected and self._ser is not None:
-            try:
-                pending = self._ser.in_waiting
-            except (serial.SerialException, OSError, TypeError):
-                return
-            if not pending and not self._busy:
-                return
+        while self.connected and self.bytes_in < total():
             if time.monotonic() > deadline:
+                log.warning("%s: host is %d bytes behind the twin", self.port,
+                            total() - self.bytes_in)
                 return
             time.sleep(0.00005)
 

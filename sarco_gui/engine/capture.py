@@ -17,6 +17,7 @@ from sarco_gui.config import Config
 from sarco_gui.core.fitting import ArcsFit, fit_arcs
 from sarco_gui.core.pointcloud import Capture, ScanPlaneCloud, scan_plane_points
 from sarco_gui.devices.factory import DeviceSet
+from sarco_gui.errors import DeviceError
 
 __all__ = ["CaptureResult", "capture_clouds", "fit_captures", "home", "move_to_scan_plane"]
 
@@ -55,7 +56,11 @@ def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop) -> 
         progress(f"capturing at θ = {theta:g}°", i / len(angles))
         devs.motion.move(theta=theta)
         st = devs.motion.wait_idle(timeout_s=30)
-        frame = devs.camera.capture()
+        try:
+            frame = devs.camera.capture()
+        except DeviceError as exc:  # one dropped frame is not a reason to stop: retry once
+            progress(f"camera frame lost at θ = {theta:g}° ({exc}); retrying", i / len(angles))
+            frame = devs.camera.capture()
         caps.append(Capture(st.theta_deg, frame.points_mm, st.z_mm))
     progress("capture done", 1.0)
     devs.motion.move(theta=0.0)

@@ -55,8 +55,20 @@ def test_velocity_command_lapses_without_refresh(sim_devices):
     d.motion.velocity(r=-5.0)
     d.sleep(0.05)
     assert d.motion.status.vr_mm_s < -1
-    d.sleep(0.5)
+    d.sleep(0.3)
     assert abs(d.motion.status.vr_mm_s) < 0.01  # stopped by the firmware's 100 ms deadline
+    assert d.motion.status.fault == "NONE"
+
+
+def test_host_lost_during_velocity_control_retracts_r(sim_devices):
+    d = homed(sim_devices)
+    d.motion.move(r=100)
+    d.motion.wait_idle()
+    d.motion.velocity(r=-2.0)  # the host is controlling r ...
+    d.sleep(0.6)  # ... and then says nothing for 0.5 s
+    assert d.motion.status.fault == "HOST_LOST"
+    d.sleep(8.0)
+    assert d.motion.status.r_mm == pytest.approx(180.0, abs=0.1)  # off the skin, on its own
 
 
 def test_stalled_axis_gives_following_error_fault(sim_devices):

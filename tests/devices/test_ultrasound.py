@@ -97,7 +97,7 @@ def test_twin_streams_frames_and_can_lose_the_stream(sim_devices):
     us.frames()
     sim_devices.sleep(1.0)
     frames = us.frames()
-    assert 29 <= len(frames) <= 31  # 30 fps of simulated time
+    assert 9 <= len(frames) <= 11  # the twin's default 10 fps of simulated time
     assert frames[0].spacing_mm == pytest.approx((0.15, 38 / 192))
     assert frames[-1].width_mm == pytest.approx(38.0) and frames[-1].depth_mm == 60.0
     sim_devices.world.inject("us-loss")

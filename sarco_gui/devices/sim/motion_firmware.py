@@ -130,6 +130,9 @@ class MotionFirmware(PtyDevice):
         self._pending: list[_Pending] = []
         self._framer = LineFramer()
         self._state_lock = threading.RLock()
+        self.host_timeout_s = 0.5
+        self._last_cmd_t = 0.0
+        self._vel_active = False
         super().__init__(seed)
         clock.register(self.step)
         clock.register_sync(self.wait_drained)
@@ -151,6 +154,9 @@ class MotionFirmware(PtyDevice):
                     a.actual_vel = 0.0
             if self.homing and all(a.mode == "idle" for a in self.axes.values()):
                 self.homing, self.homed = False, True
+            if (self.enabled and self._vel_active and self.fault == "NONE"
+                    and t - self._last_cmd_t > self.host_timeout_s):
+                self._host_lost()
             if self.stream_hz > 0 and t + 1e-9 >= self._next_status:
                 self._next_status = max(self._next_status + 1.0 / self.stream_hz, t)
                 line = self.status_line(t)
@@ -165,6 +171,18 @@ class MotionFirmware(PtyDevice):
             elif not s.soft_min - s.switch_margin <= a.actual <= s.soft_max + s.switch_margin:
                 self._trip(f"LIMIT_{n.upper()}")
 
+    def _host_lost(self) -> None:
+        """The host stopped refreshing its velocity set-points (line or computer lost): stop
+        θ, ψ and z and take the probe off the skin, r back to its home, on our own."""
+        self.fault = "HOST_LOST"
+        self._vel_active = False
+        for n, a in self.axes.items():
+            if n == "r":
+                a.mode, a.target = "pos", a.spec.home
+            else:
+                d = a.vel * abs(a.vel) / (2 * a.spec.a_max)
+                a.mode, a.target = "pos", a.cmd + d
+
     def _trip(self, code: str) -> None:
         self.fault = code
         self.enabled = False
@@ -174,7 +192,8 @@ class MotionFirmware(PtyDevice):
 
     def flags(self) -> int:
         f = 0
-        moving = any(a.mode != "idle" or abs(a.actual_vel) > 1e-3 for a in self.axes.values())
+        moving = any(a.mode == "pos" or abs(a.vel) > 1e-6 or abs(a.actual_vel) > 1e-3
+                     for a in self.axes.values())
         for name, on in (("enabled", self.enabled), ("homed", self.homed), ("moving", moving),
                          ("fault", self.fault != "NONE"), ("estop", self.estop),
                          ("homing", self.homing)):
@@ -205,6 +224,7 @@ class MotionFirmware(PtyDevice):
             if isinstance(msg, Reply) or not hasattr(msg, "name"):
                 self.bad_lines += 1
                 continue
+            self._last_cmd_t = self.clock.now()
             ok, words = self._command(msg.name, msg.args)
             body = f"#{msg.seq} {'OK' if ok else 'ERR'}" + (f" {words}" if words else "")
             self.write(encode(body))
@@ -284,6 +304,7 @@ class MotionFirmware(PtyDevice):
         def go():
             for n, v in pairs.items():
                 self.axes[n].mode, self.axes[n].target = "pos", v
+        self._vel_active = False
         self._later(go)
         return True, ""
 
@@ -298,6 +319,7 @@ class MotionFirmware(PtyDevice):
             for n, v in pairs.items():
                 a = self.axes[n]
                 a.mode, a.vel_cmd, a.vel_deadline = "vel", v, self.clock.now() + 0.1
+        self._vel_active = True
         self._later(go)
         return True, ""
 

@@ -36,6 +36,7 @@ class PtyDevice:
         self.dropped_bytes = 0
         self.errors: list[BaseException] = []  # firmware bugs, kept for tests to inspect
         self._host_idle = False
+        self.bytes_out = 0  # bytes handed to the host side (for lockstep synchronisation)
         self._rng = random.Random(seed)
         self._wlock = threading.Lock()
         self._running = True
@@ -49,7 +50,7 @@ class PtyDevice:
         except OSError:
             return 0
 
-    def wait_drained(self, timeout_s: float = 0.05) -> None:
+    def wait_drained(self, timeout_s: float = 0.5) -> None:
         """Wait (wall clock) until the host has read everything; give up after ``timeout_s``
         and stop waiting while nobody reads (a port that no host has opened)."""
         if self.unplugged:
@@ -82,6 +83,7 @@ class PtyDevice:
         with self._wlock:
             try:
                 n = os.write(self._master, data)
+                self.bytes_out += n
                 self.dropped_bytes += len(data) - n
             except BlockingIOError:
                 self.dropped_bytes += len(data)

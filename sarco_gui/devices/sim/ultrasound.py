@@ -89,6 +89,8 @@ def render_frame(model: Model, pose: ProbePose, spec: ProbeSpec = ProbeSpec(), r
     delta = np.where(inside, out_s, -in_s)  # local indentation (negative: air gap)
     contact = np.isfinite(delta) & (delta > 0)
     delta = np.where(contact, delta, 0.0)
+    if not contact.any():  # probe in the air: nothing comes back
+        return np.zeros((spec.rows, spec.columns), np.uint8), {}, delta
     tissues = _tissues(model)
     n0 = int(math.ceil((spec.depth_mm + delta.max() + 1.0) / _STEP))
     d0 = np.arange(n0) * _STEP

@@ -17,7 +17,7 @@ from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.force_firmware import ForceFirmware
 from sarco_gui.devices.sim.motion_firmware import MotionFirmware
 from sarco_gui.devices.sim.phantoms import Model, get_model
-from sarco_gui.devices.sim.ultrasound import SimulatedUltrasound
+from sarco_gui.devices.sim.ultrasound import ProbeSpec, SimulatedUltrasound
 from sarco_gui.errors import ConfigError
 
 __all__ = ["FAULTS", "SimWorld"]
@@ -48,7 +48,8 @@ class SimWorld:
     """
 
     def __init__(self, phantom: str = "bean-curd", speed: float | None = 1.0, *,
-                 hand_eye: HandEye | None = None, seed: int = 0) -> None:
+                 hand_eye: HandEye | None = None, seed: int = 0,
+                 ultrasound_fps: float = 30.0) -> None:
         self.model: Model = get_model(phantom)
         self.clock = SimClock(speed)
         self.motion = MotionFirmware(self.clock, seed=seed)
@@ -56,7 +57,7 @@ class SimWorld:
         self.camera = SimulatedRealSense(self.clock, self.model, self.carriage, hand_eye,
                                          seed=seed + 2)
         self.ultrasound = SimulatedUltrasound(self.clock, self.model, self.probe_pose,
-                                              seed=seed + 3)
+                                              ProbeSpec(fps=ultrasound_fps), seed=seed + 3)
         self.clock.start()
 
     @property

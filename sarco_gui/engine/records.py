@@ -1,0 +1,104 @@
+"""Immutable records the engine emits to its subscribers (writer, GUI bridge, CLI progress).
+
+Every record carries ``t_s``, the device set's clock (simulated time for the twin), and units in
+its field names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["CloudRecord", "FaultRecord", "FitRecord", "FrameRecord", "PathRecord",
+           "ProgressRecord", "Record", "SessionClosed", "SessionStarted", "StateChanged",
+           "TelemetryRecord", "WarningRecord"]
+
+
+@dataclass(frozen=True)
+class Record:
+    t_s: float
+
+
+@dataclass(frozen=True)
+class SessionStarted(Record):
+    session_id: str
+    info: dict
+
+
+@dataclass(frozen=True)
+class StateChanged(Record):
+    old: str
+    new: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ProgressRecord(Record):
+    stage: str
+    fraction: float  # of the whole run, 0 – 1
+    remaining_s: float | None = None
+
+
+@dataclass(frozen=True)
+class TelemetryRecord(Record):
+    state: str
+    z_mm: float
+    r_mm: float
+    theta_deg: float
+    psi_deg: float
+    force_n: float  # gravity-compensated radial force
+    force_setpoint_n: float
+
+
+@dataclass(frozen=True)
+class CloudRecord(Record):
+    index: int
+    theta_deg: float
+    z_mm: float
+    points_mm: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class FitRecord(Record):
+    fit: dict  # ArcsFit.to_dict()
+    points_xy: np.ndarray = field(repr=False)
+    outliers: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class PathRecord(Record):
+    theta_deg: np.ndarray = field(repr=False)
+    r_mm: np.ndarray = field(repr=False)
+    psi_deg: np.ndarray = field(repr=False)
+    mode: str = "continuous"
+
+
+@dataclass(frozen=True)
+class FrameRecord(Record):
+    index: int
+    theta_deg: float
+    psi_deg: float
+    r_mm: float
+    force_n: float
+    image: np.ndarray = field(repr=False)
+    spacing_mm: tuple[float, float] = (1.0, 1.0)
+    truth: dict | None = field(default=None, repr=False)
+
+
+@dataclass(frozen=True)
+class WarningRecord(Record):
+    message: str
+
+
+@dataclass(frozen=True)
+class FaultRecord(Record):
+    kind: str  # force-limit, watchdog, device, subject-moved, fit-implausible, ...
+    message: str
+    reaction: str
+
+
+@dataclass(frozen=True)
+class SessionClosed(Record):
+    state: str  # done | aborted | fault | emergency-stop
+    reason: str

@@ -1,0 +1,60 @@
+"""Scan states and the only transitions allowed between them (docs/state-machine.md)."""
+
+from __future__ import annotations
+
+from enum import Enum
+
+from sarco_gui.errors import SarcoError
+
+__all__ = ["TERMINAL", "TRANSITIONS", "IllegalTransition", "State", "check_transition"]
+
+
+class State(Enum):
+    IDLE = "Idle"
+    CONNECTING = "Connecting"
+    HOMING = "Homing"
+    MOVE_TO_SCAN_PLANE = "MoveToScanPlane"
+    CAPTURE = "Capture"
+    FIT = "Fit"
+    PLAN = "Plan"
+    APPROACH = "Approach"
+    SWEEP = "Sweep"
+    RETRACT = "Retract"
+    RETURN_HOME = "ReturnHome"
+    DONE = "Done"
+    PAUSED = "Paused"
+    ABORTING = "Aborting"
+    FAULT = "Fault"
+    EMERGENCY_STOP = "EmergencyStop"
+
+
+S = State
+_SAFETY = {S.FAULT, S.EMERGENCY_STOP}
+TRANSITIONS: dict[State, set[State]] = {
+    S.IDLE: {S.CONNECTING},
+    S.CONNECTING: {S.HOMING, S.ABORTING} | _SAFETY,
+    S.HOMING: {S.MOVE_TO_SCAN_PLANE, S.ABORTING} | _SAFETY,
+    S.MOVE_TO_SCAN_PLANE: {S.CAPTURE, S.ABORTING} | _SAFETY,
+    S.CAPTURE: {S.FIT, S.PAUSED, S.ABORTING} | _SAFETY,
+    S.FIT: {S.PLAN, S.ABORTING} | _SAFETY,
+    S.PLAN: {S.APPROACH, S.ABORTING} | _SAFETY,
+    S.APPROACH: {S.SWEEP, S.PAUSED, S.ABORTING} | _SAFETY,
+    S.SWEEP: {S.RETRACT, S.PAUSED, S.ABORTING} | _SAFETY,
+    S.PAUSED: {S.CAPTURE, S.APPROACH, S.ABORTING} | _SAFETY,
+    S.RETRACT: {S.RETURN_HOME} | _SAFETY,
+    S.RETURN_HOME: {S.DONE} | _SAFETY,
+    S.ABORTING: {S.RETRACT} | _SAFETY,
+    S.DONE: set(),
+    S.FAULT: set(),
+    S.EMERGENCY_STOP: set(),
+}
+TERMINAL = {S.DONE, S.FAULT, S.EMERGENCY_STOP}
+
+
+class IllegalTransition(SarcoError):
+    """A transition the table does not allow (a bug in the engine, never the operator's)."""
+
+
+def check_transition(old: State, new: State) -> None:
+    if new not in TRANSITIONS[old]:
+        raise IllegalTransition(f"illegal transition {old.value} → {new.value}")

@@ -1,0 +1,164 @@
+"""Session folders, written as the scan happens (docs/session-format.md).
+
+:class:`SessionWriter` is a subscriber of the engine's records. It appends to its CSV files and
+flushes them at least once a second, writes each frame as a lossless PNG (and, for the twin,
+its ground truth beside it) the moment it arrives, and rewrites ``session.json`` atomically
+(temporary file + rename) whenever it changes, so killing the process loses at most the last
+second and never leaves a half-written file behind.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from sarco_gui.core.pointcloud import Capture
+from sarco_gui.engine import records as R
+
+__all__ = ["SCHEMA_VERSION", "SessionWriter", "new_session_dir"]
+
+SCHEMA_VERSION = 1
+TELEMETRY_COLUMNS = ["t_s", "state", "z_mm", "r_mm", "theta_deg", "psi_deg", "force_n",
+                     "force_setpoint_n"]
+FRAME_COLUMNS = ["index", "t_s", "theta_deg", "psi_deg", "r_mm", "force_n", "file"]
+
+
+def new_session_dir(root: Path, subject: str) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in subject)[:40] or "anon"
+    d = Path(root) / f"{stamp}_{safe}_{uuid.uuid4().hex[:6]}"
+    d.mkdir(parents=True, exist_ok=False)
+    return d
+
+
+def _atomic_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, indent=2, default=_jsonable), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+class SessionWriter:
+    """Writes one session folder from the engine's records."""
+
+    def __init__(self, folder: Path, hand_eye=None, flush_every_s: float = 0.5) -> None:
+        self.folder = Path(folder)
+        (self.folder / "frames").mkdir(parents=True, exist_ok=True)
+        self.hand_eye = hand_eye
+        self.flush_every_s = flush_every_s
+        self.meta: dict = {"schema_version": SCHEMA_VERSION, "state": "running",
+                           "reason": "", "transitions": [], "warnings": [], "faults": []}
+        self._tele_f = open(self.folder / "telemetry.csv", "w", newline="", encoding="utf-8")
+        self._tele = csv.writer(self._tele_f)
+        self._tele.writerow(TELEMETRY_COLUMNS)
+        self._frames_f = open(self.folder / "frames.csv", "w", newline="", encoding="utf-8")
+        self._frames = csv.writer(self._frames_f)
+        self._frames.writerow(FRAME_COLUMNS)
+        self._clouds: list[Capture] = []
+        self._last_flush = time.monotonic()
+        self.closed = False
+
+    # --- the subscriber -------------------------------------------------------------------
+    def __call__(self, rec: R.Record) -> None:
+        handler = getattr(self, f"_on_{type(rec).__name__}", None)
+        if handler is not None:
+            handler(rec)
+        if time.monotonic() - self._last_flush >= self.flush_every_s:
+            self.flush()
+
+    def flush(self) -> None:
+        for f in (self._tele_f, self._frames_f):
+            if not f.closed:
+                f.flush()
+                os.fsync(f.fileno())
+        self._last_flush = time.monotonic()
+
+    def _save_meta(self) -> None:
+        _atomic_json(self.folder / "session.json", self.meta)
+
+    def _on_SessionStarted(self, rec: R.SessionStarted) -> None:  # noqa: N802
+        self.meta.update(session_id=rec.session_id, started_t_s=rec.t_s,
+                         started_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **rec.info)
+        self._save_meta()
+
+    def _on_StateChanged(self, rec: R.StateChanged) -> None:  # noqa: N802
+        self.meta["transitions"].append({"t_s": rec.t_s, "from": rec.old, "to": rec.new,
+                                         "reason": rec.reason})
+        self._save_meta()
+
+    def _on_TelemetryRecord(self, r: R.TelemetryRecord) -> None:  # noqa: N802
+        self._tele.writerow([f"{r.t_s:.4f}", r.state, f"{r.z_mm:.3f}", f"{r.r_mm:.3f}",
+                             f"{r.theta_deg:.3f}", f"{r.psi_deg:.3f}", f"{r.force_n:.4f}",
+                             f"{r.force_setpoint_n:.3f}"])
+
+    def _on_CloudRecord(self, rec: R.CloudRecord) -> None:  # noqa: N802
+        self._clouds.append(Capture(rec.theta_deg, rec.points_mm, rec.z_mm))
+
+    def _on_FitRecord(self, rec: R.FitRecord) -> None:  # noqa: N802
+        from sarco_gui.store.clouds import write_clouds  # noqa: PLC0415 - PLY writer
+
+        if self._clouds and self.hand_eye is not None:
+            self.meta["clouds"] = write_clouds(self.folder, self._clouds, self.hand_eye)
+            self._clouds = []  # written: free the memory
+        np.save(self.folder / "clouds" / "scan_plane_xy.npy", rec.points_xy)
+        self.meta["fit"] = rec.fit
+        self._save_meta()
+
+    def _on_PathRecord(self, rec: R.PathRecord) -> None:  # noqa: N802
+        self.meta["path"] = {"mode": rec.mode, "n_points": int(len(rec.theta_deg)),
+                             "theta_range_deg": [float(np.min(rec.theta_deg)),
+                                                 float(np.max(rec.theta_deg))]}
+        self._save_meta()
+
+    def _on_FrameRecord(self, r: R.FrameRecord) -> None:  # noqa: N802
+        from PIL import Image  # noqa: PLC0415
+
+        name = f"frame_{r.index:06d}.png"
+        Image.fromarray(r.image).save(self.folder / "frames" / name, optimize=False)
+        if r.truth is not None:
+            truth = {"spacing_mm": list(r.spacing_mm),
+                     "boundaries_mm": {k: [None if np.isnan(v) else round(float(v), 4)
+                                           for v in arr] for k, arr in r.truth.items()}}
+            (self.folder / "frames" / f"frame_{r.index:06d}.truth.json").write_text(
+                json.dumps(truth))
+        self._frames.writerow([r.index, f"{r.t_s:.4f}", f"{r.theta_deg:.3f}",
+                               f"{r.psi_deg:.3f}", f"{r.r_mm:.3f}", f"{r.force_n:.4f}",
+                               f"frames/{name}"])
+        self.meta.setdefault("frame_spacing_mm", list(r.spacing_mm))
+
+    def _on_WarningRecord(self, rec: R.WarningRecord) -> None:  # noqa: N802
+        self.meta["warnings"].append({"t_s": rec.t_s, "message": rec.message})
+
+    def _on_FaultRecord(self, rec: R.FaultRecord) -> None:  # noqa: N802
+        self.meta["faults"].append({"t_s": rec.t_s, "kind": rec.kind, "message": rec.message,
+                                    "reaction": rec.reaction})
+        self._save_meta()
+
+    def _on_SessionClosed(self, rec: R.SessionClosed) -> None:  # noqa: N802
+        self.meta.update(state=rec.state, reason=rec.reason, ended_t_s=rec.t_s,
+                         ended_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        self.close()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.flush()
+        self._tele_f.close()
+        self._frames_f.close()
+        self._save_meta()
+        self.closed = True

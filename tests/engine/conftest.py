@@ -1,0 +1,54 @@
+import dataclasses
+
+import pytest
+
+from sarco_gui.config import Config
+from sarco_gui.devices.factory import open_devices
+from sarco_gui.engine.faults import FaultInjector
+from sarco_gui.engine.scan_run import run_scan
+from sarco_gui.store.summary import summarize
+
+
+def config(**scan) -> Config:
+    cfg = Config()
+    return dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan)) if scan else cfg
+
+
+class ScanResult:
+    def __init__(self, engine, folder, world_r_mm, records, summary):
+        self.engine, self.folder, self.r_final_mm = engine, folder, world_r_mm
+        self.records, self.summary = records, summary
+
+    @property
+    def outcome(self):
+        return self.engine.outcome
+
+
+def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=()):
+    cfg = cfg or config()
+    devs = open_devices(cfg.devices, speed=None, phantom=phantom, hand_eye=cfg.hand_eye)
+    recs = []
+    try:
+        inj = FaultInjector(devs.world, fault, after_s=3.0) if fault else None
+        eng = run_scan(devs, cfg, folder, injector=inj,
+                       subscribers=(recs.append, *subscribers))
+        r_final = devs.world.motion.axes["r"].actual
+        # let a controller that acts on its own (host lost) finish its move
+        devs.world.clock.sleep(15.0)
+        r_after = devs.world.motion.axes["r"].actual
+    finally:
+        devs.close()
+    return ScanResult(eng, folder, max(r_final, r_after), recs, summarize(folder))
+
+
+@pytest.fixture(scope="session")
+def full_scan(tmp_path_factory):
+    """One whole continuous scan of the bean-curd twin, shared by the tests that read it."""
+
+    def bad_subscriber(rec):
+        raise RuntimeError("a broken subscriber")
+
+    return scan(tmp_path_factory.mktemp("scan") / "session", subscribers=(bad_subscriber,))
+
+
+SHORT = dict(theta_start_deg=-20.0, theta_end_deg=0.0)  # fault tests need only a few degrees

@@ -1,0 +1,102 @@
+"""Every safety path on the twin, through its fault injection: the reaction, the retract, and
+the session closed with its status and reason."""
+
+import json
+import threading
+
+import pytest
+
+from sarco_gui.engine import records as R
+from sarco_gui.engine.states import State
+from tests.engine.conftest import SHORT, config, scan
+
+CASES = [
+    # fault, outcome, words in the reason, fault kind recorded
+    ("force-spike", "fault", "hard limit", "force-limit"),
+    ("force-dropout", "fault", "no data from the force sensor", "watchdog"),
+    ("axis-stall", "fault", "FOLLOWING_THETA", "device"),
+    ("us-loss", "fault", "no data from the ultrasound", "watchdog"),
+    ("subject-moves", "aborted", "subject moved", "pause"),
+    ("estop", "emergency-stop", "emergency stop", "estop"),
+]
+
+
+@pytest.mark.parametrize("fault,outcome,words,kind", CASES, ids=[c[0] for c in CASES])
+def test_fault_reaction(tmp_path, fault, outcome, words, kind):
+    res = scan(tmp_path / "s", config(**SHORT), fault=fault)
+    state, reason = res.outcome
+    assert state == outcome and words in reason, reason
+    assert res.r_final_mm >= 179.0, "the probe must end retracted"
+    meta = json.loads((res.folder / "session.json").read_text())
+    assert meta["state"] == outcome and words in meta["reason"]
+    assert any(f["kind"] == kind for f in meta["faults"])
+    tele = [r for r in res.records if isinstance(r, R.TelemetryRecord)]
+    assert max(t.force_n for t in tele) < 10.0 or fault == "force-spike"
+
+
+def test_force_spike_retracts_within_a_control_period(tmp_path):
+    res = scan(tmp_path / "s", config(**SHORT), fault="force-spike")
+    tele = [r for r in res.records if isinstance(r, R.TelemetryRecord)]
+    k = next(i for i, t in enumerate(tele) if t.force_n > 10.0)
+    # the next samples already show r moving away from the skin
+    assert tele[k + 5].r_mm > tele[k].r_mm
+
+
+def test_serial_unplug_is_caught_and_the_controller_retracts_itself(tmp_path):
+    res = scan(tmp_path / "s", config(**SHORT), fault="serial-unplug")
+    state, reason = res.outcome
+    # caught by the status watchdog or by a command going unanswered, whichever comes first
+    assert state == "fault" and ("no data from the motion controller" in reason
+                                 or "did not answer" in reason)
+    assert "RETRACT FAILED" in reason  # the host cannot confirm it over a dead line ...
+    assert res.r_final_mm >= 179.0  # ... but the controller's host watchdog took the probe off
+
+
+def test_camera_frame_drop_is_retried(tmp_path):
+    res = scan(tmp_path / "s", config(**SHORT), fault="camera-drop")
+    assert res.outcome[0] == "done"
+    warnings = [r.message for r in res.records if isinstance(r, R.WarningRecord)]
+    assert any("camera frame lost" in w and "retrying" in w for w in warnings)
+
+
+def test_pause_resume_and_abort_from_another_thread(tmp_path):
+    from sarco_gui.devices.factory import open_devices
+    from sarco_gui.engine.engine import ScanEngine
+    from sarco_gui.store.session import SessionWriter
+
+    cfg = config(**SHORT)
+    devs = open_devices(cfg.devices, speed=None)
+    try:
+        eng = ScanEngine(devs, cfg)
+        eng.interactive = True
+        writer = SessionWriter(tmp_path / "s", cfg.hand_eye)
+        eng.subscribe(writer)
+        states = []
+        in_sweep = threading.Event()
+
+        def watch(rec):
+            if isinstance(rec, R.StateChanged):
+                states.append(rec.new)
+                if rec.new == "Sweep":
+                    in_sweep.set()
+        eng.subscribe(watch)
+        eng.start()
+        assert in_sweep.wait(120)
+        eng.pause()
+        for _ in range(400):
+            if eng.state == State.PAUSED:
+                break
+            threading.Event().wait(0.05)
+        assert eng.state == State.PAUSED
+        eng.resume()
+        for _ in range(400):
+            if states.count("Sweep") >= 2:
+                break
+            threading.Event().wait(0.05)
+        assert states[-2:] == ["Approach", "Sweep"]  # re-approached, sweeping again
+        eng.abort()
+        assert eng.wait(120)
+        assert eng.outcome[0] == "aborted" and states[-1] == "Done"
+        assert devs.world.motion.axes["r"].actual >= 179.0
+    finally:
+        devs.close()

@@ -1,0 +1,102 @@
+"""Whole scans on the twin: the targets of the issue, the session on disk."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from sarco_gui.engine import records as R
+from tests.engine.conftest import SHORT, config, scan
+
+
+def _telemetry(folder):
+    with open(folder / "telemetry.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_full_scan_reaches_done_and_meets_the_targets(full_scan):
+    s = full_scan.summary
+    assert full_scan.outcome == ("done", "scan complete") and s["state"] == "done"
+    assert s["problems"] == []
+    # force: 2.50 N with SD ≤ 0.08 N during the sweep, never above the hard limit
+    assert s["force"]["mean_n"] == pytest.approx(2.50, abs=0.02)
+    assert s["force"]["sd_n"] <= 0.08
+    assert s["force"]["max_n"] < 10.0
+    # the paper's 71.5° in ≤ 60 s of device time, a frame at least every 0.5°
+    assert s["sweep_device_time_s"] <= 60.0
+    assert s["theta_range_deg"][0] <= -41.4 and s["theta_range_deg"][1] >= 29.9
+    with open(full_scan.folder / "frames.csv") as f:
+        theta = np.array([float(r["theta_deg"]) for r in csv.DictReader(f)])
+    assert np.max(np.diff(theta)) <= 0.5
+    # capture + fit ≤ 15 s of device time
+    assert s["capture_fit_device_time_s"] <= 15.0
+    assert full_scan.r_final_mm >= 179.0  # retracted
+
+
+def test_session_folder_holds_what_the_format_says(full_scan):
+    d = full_scan.folder
+    meta = json.loads((d / "session.json").read_text())
+    assert meta["schema_version"] == 1 and meta["state"] == "done"
+    assert meta["config"]["scan"]["force_setpoint_n"] == 2.5
+    assert meta["simulated"]["phantom"] == "bean-curd"
+    assert {"algebraic", "arcs"} <= set(meta["fit"]) and len(meta["fit"]["arcs"]) == 2
+    assert meta["transitions"][0]["to"] == "Connecting" and meta["transitions"][-1]["to"] == "Done"
+    assert len(list((d / "clouds").glob("theta_*.ply"))) == 8
+    assert (d / "clouds" / "merged_robot.ply").exists()
+    tele = _telemetry(d)
+    assert list(tele[0]) == ["t_s", "state", "z_mm", "r_mm", "theta_deg", "psi_deg", "force_n",
+                             "force_setpoint_n"]
+    t = np.array([float(r["t_s"]) for r in tele])
+    assert np.median(np.diff(t)) <= 0.01  # ≥ 100 Hz
+    with open(d / "frames.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["index", "t_s", "theta_deg", "psi_deg", "r_mm", "force_n", "file"]
+    assert all((d / r["file"]).exists() for r in rows[:: max(1, len(rows) // 20)])
+    assert (d / rows[0]["file"].replace(".png", ".truth.json")).exists()
+
+
+def test_bean_curd_thickness_in_the_frames_is_constant(full_scan):
+    """Ground truth of the saved frames: 12.7 mm bean curd, SD ≤ 0.1 mm over the sweep."""
+    th = []
+    for f in sorted((full_scan.folder / "frames").glob("*.truth.json")):
+        b = json.loads(f.read_text())["boundaries_mm"]
+        if "bean curd top" in b and "bean curd bottom" in b:
+            c = len(b["bean curd top"]) // 2
+            top, bottom = b["bean curd top"][c], b["bean curd bottom"][c]
+            if top is not None and bottom is not None:
+                th.append(bottom - top)
+    assert len(th) > 100
+    assert np.std(th) <= 0.1 and np.mean(th) == pytest.approx(12.7, abs=0.3)
+
+
+def test_a_failing_subscriber_did_not_stop_the_scan(full_scan):
+    assert full_scan.outcome[0] == "done"  # the fixture subscribed one that always raises
+
+
+def test_probe_stays_normal_to_the_arc_during_the_sweep(full_scan):
+    path = full_scan.engine.path
+    tele = [r for r in full_scan.records if isinstance(r, R.TelemetryRecord)
+            and r.state == "Sweep"]
+    err = [abs(r.psi_deg - path.at(r.theta_deg)[1]) for r in tele]
+    assert np.percentile(err, 99) < 0.5
+
+
+def test_stepwise_mode(tmp_path):
+    res = scan(tmp_path / "s", config(mode="stepwise", theta_start_deg=-20.0, theta_end_deg=0.0))
+    s = res.summary
+    assert s["state"] == "done", s["reason"]
+    assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.05) and s["force"]["sd_n"] <= 0.08
+    assert s["n_frames"] > 40 and res.r_final_mm >= 179
+
+
+def test_implausible_fit_stops_before_any_contact(tmp_path):
+    import dataclasses
+
+    cfg = config(**SHORT)
+    cfg = dataclasses.replace(cfg, fit=dataclasses.replace(cfg.fit, max_radius_mm=60.0))
+    res = scan(tmp_path / "s", cfg)
+    assert res.outcome[0] == "fault" and "fit implausible" in res.outcome[1]
+    tele = _telemetry(res.folder)
+    assert max(float(r["force_n"]) for r in tele) < 0.5  # never touched the phantom
+    assert not any(r["state"] in ("Approach", "Sweep") for r in tele)
