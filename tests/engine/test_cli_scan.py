@@ -1,0 +1,94 @@
+"""`sarco scan` and `sarco session summary` as a user runs them, including a killed run."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sarco_gui.cli import main
+from sarco_gui.store.summary import summarize
+
+SARCO = str(Path(sys.executable).with_name("sarco"))
+
+
+def _short_config(tmp_path):
+    cfg = tmp_path / "short.toml"
+    cfg.write_text("[scan]\ntheta_start_deg = -15.0\ntheta_end_deg = 0.0\n")
+    return cfg
+
+
+def test_scan_with_a_fault_exits_non_zero_and_says_why(tmp_path, capsys):
+    rc = main(["scan", "--sim", "--config", str(_short_config(tmp_path)), "--fault",
+               "force-spike", "--out", str(tmp_path / "s")])
+    out = capsys.readouterr().out
+    assert rc == 4
+    assert "FAULT force-limit" in out and "hard limit" in out and "probe retracted" in out
+    assert "injected fault: force-spike at" in out
+
+
+def test_headless_pause_ends_as_aborted(tmp_path, capsys):
+    rc = main(["scan", "--sim", "--config", str(_short_config(tmp_path)), "--fault",
+               "subject-moves", "--out", str(tmp_path / "s"), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 3 and s["state"] == "aborted" and "no operator to resume" in s["reason"]
+
+
+def test_session_summary_json(tmp_path, capsys):
+    folder = tmp_path / "s"
+    assert main(["scan", "--sim", "--config", str(_short_config(tmp_path)), "--out",
+                 str(folder)]) == 0
+    capsys.readouterr()
+    assert main(["session", "summary", str(folder), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert {"state", "reason", "n_clouds", "fit", "force", "theta_range_deg", "n_frames",
+            "device_time_s", "capture_fit_device_time_s", "sweep_device_time_s"} <= set(s)
+    assert s["state"] == "done" and s["n_clouds"] == 8 and s["n_frames"] > 50
+    assert set(s["fit"]) == {"algebraic", "arcs"} and set(s["force"]) == {"mean_n", "sd_n",
+                                                                         "max_n"}
+
+
+def test_existing_session_folder_is_refused(tmp_path, capsys):
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "x").write_text("keep me")
+    rc = main(["scan", "--sim", "--out", str(tmp_path / "s")])
+    assert rc == 2 and "exists and is not empty" in capsys.readouterr().err
+    assert (tmp_path / "s" / "x").read_text() == "keep me"
+
+
+def test_summary_of_something_that_is_not_a_session(tmp_path, capsys):
+    rc = main(["session", "summary", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "not a session folder" in err and err.count("\n") == 1
+
+
+def test_a_killed_scan_leaves_a_readable_session(tmp_path):
+    folder = tmp_path / "killed"
+    p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "4", "--out", str(folder)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # wait until it is sweeping and saving frames
+            if (folder / "frames.csv").exists() and \
+                    (folder / "frames.csv").read_text().count("\n") > 20:
+                break
+            time.sleep(0.5)
+        else:
+            pytest.fail("the scan never reached the sweep")
+        time.sleep(1.5)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    s = summarize(folder)
+    assert s["state"] == "interrupted"
+    assert s["n_frames"] > 20 and s["n_clouds"] == 8 and s["fit"]["algebraic"] is not None
+    assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.2)
+    assert not any("missing" in p for p in s["problems"])
+    meta = json.loads((folder / "session.json").read_text())  # never half written
+    assert meta["state"] == "running"
