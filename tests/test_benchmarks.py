@@ -16,3 +16,11 @@ def test_fit_bench_quick_runs_and_reports_every_target():
     for name in ("generic solver's optimum", "least_squares_circle at 1 164", "prattSVD at 100 000",
                  "spread within 5 % of KCR", "outlier-free KCR", "under 0.5 s"):
         assert name in out, name
+
+
+def test_scan_bench_quick_runs():
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "scan_bench.py"), "--quick",
+                        "--modes", "continuous"], capture_output=True, text=True, timeout=900,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "targets met" in r.stdout and "radial force SD" in r.stdout

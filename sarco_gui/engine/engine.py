@@ -200,8 +200,8 @@ class ScanEngine:
         caps = self._capture()
         self._to(State.FIT, f"{len(caps)} clouds")
         res = fit_captures(caps, c)
-        self.emit(R.FitRecord(self.now(), res.fit.to_dict(), res.cleaned_xyz[:, :2],
-                              res.fit.outliers))
+        self.emit(R.FitRecord(self.now(), {**res.fit.to_dict(), "compute_s": res.compute_s},
+                              res.cleaned_xyz[:, :2], res.fit.outliers))
         self._check_fit(res)
         self._to(State.PLAN, "fit plausible")
         self.path = plan_path(res.fit, c.scan, self.devs.motion.soft_limits())
