@@ -187,6 +187,9 @@ class ScanEngine:
         c, m = self.cfg, self.devs.motion
         self._to(State.CONNECTING, "start")
         self.progress("connecting", 0.0)
+        from sarco_gui.cloudtools import preload  # noqa: PLC0415
+
+        preload()  # open3d takes a second to import: now, not in the middle of the fit
         self.sweeper.watch_streams(in_contact=False, strict=True)
         self._to(State.HOMING, "devices ready")
         m.enable()

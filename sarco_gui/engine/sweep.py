@@ -235,8 +235,12 @@ class Sweeper:
         span = sc.theta_end_deg - sc.theta_start_deg
         for th in thetas:
             r_p, psi_p, _, _ = e.path.at(th)
+            st = m.status
+            # r follows the arc's change over the step, so the indentation (and the force)
+            # barely changes while θ moves; the force loop then trims what is left
+            r_was, _, _, _ = e.path.at(st.theta_deg)
             m.velocity(r=0.0)
-            m.move(theta=float(th))
+            m.move(theta=float(th), r=st.r_mm + (r_p - r_was))
             self.wait_motion(10, f"stepping to θ = {th:.1f}°", 0.25 + 0.7 *
                              (th - sc.theta_start_deg) / span)
             m.move(psi=psi_p)

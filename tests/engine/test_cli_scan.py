@@ -92,3 +92,16 @@ def test_a_killed_scan_leaves_a_readable_session(tmp_path):
     assert not any("missing" in p for p in s["problems"])
     meta = json.loads((folder / "session.json").read_text())  # never half written
     assert meta["state"] == "running"
+
+
+def test_summary_of_a_damaged_session(tmp_path):
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "session.json").write_text('{"state": "done", "fit": {')  # cut off
+    (d / "telemetry.csv").write_text("t_s,state,z_mm,r_mm,theta_deg,psi_deg,force_n,"
+                                     "force_setpoint_n\n0.0,Sweep,150,30,-1,2,2.5,2.5\n"
+                                     "0.01,Sweep,150,30,-1,2,2.")
+    s = summarize(d)
+    assert any("session.json is damaged" in p for p in s["problems"])
+    assert any("incomplete" in p for p in s["problems"])
+    assert s["force"]["mean_n"] == pytest.approx(2.5)

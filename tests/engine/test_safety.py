@@ -100,3 +100,20 @@ def test_pause_resume_and_abort_from_another_thread(tmp_path):
         assert devs.world.motion.axes["r"].actual >= 179.0
     finally:
         devs.close()
+
+
+def test_soft_force_limit_warns_and_slows_the_sweep(tmp_path):
+    res = scan(tmp_path / "s", config(theta_start_deg=-10.0, theta_end_deg=0.0,
+                                      force_soft_limit_n=2.55))
+    assert res.outcome[0] == "done"
+    warnings = [r.message for r in res.records if isinstance(r, R.WarningRecord)]
+    assert any("soft limit" in w and "slowing down" in w for w in warnings)
+    # slowed to 30 % part of the time: longer than 10° at full speed
+    assert res.summary["sweep_device_time_s"] > 10.0 / 1.25 * 1.1
+
+
+def test_path_outside_the_workspace_stops_before_contact(tmp_path):
+    res = scan(tmp_path / "s", config(theta_start_deg=-70.0, theta_end_deg=-50.0))
+    assert res.outcome[0] == "fault" and "outside the axis limits" in res.outcome[1]
+    tele = [r for r in res.records if isinstance(r, R.TelemetryRecord)]
+    assert max(t.force_n for t in tele) < 0.5
