@@ -207,7 +207,7 @@ class MotionController:
         Only status lines stamped (by the controller's clock) at least ``settle_s`` after the
         last acknowledged command count, so the command's own latency cannot pass for "idle".
         """
-        fresh_ms = self._ack_device_ms + settle_s * 1000.0
+        fresh_ms = self.fresh_after_ms(settle_s)
         t_end = self.now() + timeout_s
         while True:
             st = self._status
@@ -215,12 +215,21 @@ class MotionController:
                 raise DeviceError(f"motion controller line {self.port} lost")
             if st is not None and st.flag("fault"):
                 raise DeviceError(f"motion controller fault {st.fault}")
-            if (st is not None and st.t_ms >= fresh_ms and not st.flag("moving")
-                    and not st.flag("homing")):
+            if self.at_rest(st, fresh_ms):
                 return st
             if self.now() > t_end:
                 raise DeviceError(f"axes still moving after {timeout_s:g} s")
             self.sleep(0.01)
+
+    def fresh_after_ms(self, settle_s: float = 0.02) -> float:
+        """Controller time after which a status line reflects the last acknowledged command."""
+        return self._ack_device_ms + settle_s * 1000.0
+
+    @staticmethod
+    def at_rest(st: Status | None, fresh_ms: float) -> bool:
+        """True for a status line newer than ``fresh_ms`` showing no axis moving or homing."""
+        return (st is not None and st.t_ms >= fresh_ms and not st.flag("moving")
+                and not st.flag("homing"))
 
     def set_stream_rate(self, hz: float) -> None:
         self._request("STREAM", f"{hz:g}")

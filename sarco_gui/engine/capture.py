@@ -44,18 +44,22 @@ def move_to_scan_plane(devs: DeviceSet, cfg: Config, progress: Progress = _noop)
     progress("moving to the scan plane", 1.0)
 
 
-def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop) -> list[Capture]:
+def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop,
+                   wait: Callable[[], None] | None = None) -> list[Capture]:
     """Move the eye-in-hand camera through the capture angles and take a cloud at each.
 
     The θ and z recorded with each cloud are the *measured* axis positions when the frame was
-    taken, not the commanded ones.
+    taken, not the commanded ones. ``wait`` waits for the axes to stop (the engine passes its
+    own, which records telemetry and honours commands meanwhile).
     """
     angles = cfg.capture.angles_deg
+    wait = wait or (lambda: devs.motion.wait_idle(timeout_s=30))
     caps = []
     for i, theta in enumerate(angles):
         progress(f"capturing at θ = {theta:g}°", i / len(angles))
         devs.motion.move(theta=theta)
-        st = devs.motion.wait_idle(timeout_s=30)
+        wait()
+        st = devs.motion.status
         try:
             frame = devs.camera.capture()
         except DeviceError as exc:  # one dropped frame is not a reason to stop: retry once

@@ -258,7 +258,8 @@ class ScanEngine:
                 self.emit(R.WarningRecord(self.now(), stage))
             self.progress(stage, 0.06 + 0.14 * f)
 
-        caps = capture_clouds(self.devs, c, progress)
+        caps = capture_clouds(self.devs, c, progress,
+                              wait=lambda: self.sweeper.wait_motion(30, "capturing", None))
         for i, cap in enumerate(caps):
             self.emit(R.CloudRecord(self.now(), i, cap.theta_deg, cap.z_mm, cap.points_mm))
         self.sweeper.wait_motion(30, "capture done", 0.2)

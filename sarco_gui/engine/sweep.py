@@ -109,13 +109,15 @@ class Sweeper:
         self.watch_streams(in_contact)
         self.e.checkpoint()
 
-    def wait_motion(self, timeout_s: float, stage: str, fraction: float,
+    def wait_motion(self, timeout_s: float, stage: str, fraction: float | None,
                     checks: bool = True) -> None:
-        """Wait for the axes to come to rest, ticking and honouring commands meanwhile."""
+        """Wait for the axes to come to rest, ticking and honouring commands meanwhile
+        (``fraction`` None: report no progress of its own)."""
         m, e = self.e.devs.motion, self.e
-        fresh_ms = m._ack_device_ms + 20.0  # see MotionController.wait_idle
+        fresh_ms = m.fresh_after_ms()
         t_end = e.now() + timeout_s
-        e.progress(stage, fraction)
+        if fraction is not None:
+            e.progress(stage, fraction)
         while True:
             e.devs.sleep(e.cfg.scan.control_period_s)
             if checks:
@@ -129,8 +131,7 @@ class Sweeper:
                     st = m.status
             if st is not None and st.flag("fault"):
                 raise DeviceError(f"motion controller fault {st.fault}")
-            if (st is not None and st.t_ms >= fresh_ms and not st.flag("moving")
-                    and not st.flag("homing")):
+            if m.at_rest(st, fresh_ms):
                 return
             if e.now() > t_end:
                 raise DeviceError(f"{stage}: axes still moving after {timeout_s:g} s")
