@@ -30,6 +30,7 @@ class GuiOptions:
     screenshot: Path | None
     autostart: bool
     quit_when_done: bool
+    speed: float | None = 1.0
 
 
 def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
@@ -50,7 +51,94 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
     p.add_argument("--autostart", action="store_true", help="start a scan at once")
     p.add_argument("--quit-when-done", action="store_true",
                    help="quit when the scan ends (or at once if none was started)")
+    p.add_argument("--speed", default="1", metavar="N|max",
+                   help="simulated time: real time × N (default 1), or max")
     a = p.parse_args(argv)
+    from sarco_gui.devices.sim.clock import parse_speed  # noqa: PLC0415
+
+    try:
+        speed = parse_speed(a.speed)
+    except ValueError as exc:
+        p.error(f"--speed: {exc}")
     return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir or default_sessions_dir(),
                       config=a.config, screenshot=a.screenshot, autostart=a.autostart,
-                      quit_when_done=a.quit_when_done)
+                      quit_when_done=a.quit_when_done, speed=speed)
+
+
+class ScanLauncher:
+    """Runs one scan for the GUI in a worker thread: opens the devices there (so the GUI thread
+    never waits on a device), writes the session, and forwards the operator's commands."""
+
+    def __init__(self, config, sessions_dir: Path, *, speed: float | None = 1.0,
+                 subject: str = "anonymous", operator: str = "", subscribers=()) -> None:
+        import threading  # noqa: PLC0415
+
+        self.config, self.sessions_dir, self.speed = config, Path(sessions_dir), speed
+        self.subject, self.operator = subject, operator
+        self.subscribers = list(subscribers)
+        self.engine = None
+        self.folder: Path | None = None
+        self.error: str | None = None
+        self._ready = threading.Event()
+        self._estop = False
+        self._thread = threading.Thread(target=self._run, name="scan", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _run(self) -> None:
+        from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
+        from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
+        from sarco_gui.errors import SarcoError  # noqa: PLC0415
+        from sarco_gui.store.session import SessionWriter, new_session_dir  # noqa: PLC0415
+
+        try:
+            devs = open_devices(self.config.devices, speed=self.speed,
+                                hand_eye=self.config.hand_eye)
+        except SarcoError as exc:
+            self.error = str(exc)
+            self._ready.set()
+            return
+        try:
+            self.folder = new_session_dir(self.sessions_dir, self.subject)
+            writer = SessionWriter(self.folder, hand_eye=self.config.hand_eye)
+            engine = ScanEngine(devs, self.config, subject=self.subject,
+                                operator=self.operator)
+            engine.interactive = True
+            engine.subscribe(writer)
+            for s in self.subscribers:
+                engine.subscribe(s)
+            self.engine = engine
+            self._ready.set()
+            if self._estop:
+                engine.emergency_stop()
+            try:
+                engine.run()
+            finally:
+                writer.close()
+        finally:
+            devs.close()
+            self._ready.set()
+
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def wait(self, timeout: float | None = None) -> None:
+        self._thread.join(timeout)
+
+    def pause(self) -> None:
+        if self.engine:
+            self.engine.pause()
+
+    def resume(self) -> None:
+        if self.engine:
+            self.engine.resume()
+
+    def abort(self) -> None:
+        if self.engine:
+            self.engine.abort()
+
+    def emergency_stop(self) -> None:
+        self._estop = True
+        if self.engine:
+            self.engine.emergency_stop()

@@ -32,16 +32,22 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     win = MainWindow(config, opts)
     win.show()
-    if opts.quit_when_done:
-        def finish() -> None:
-            if opts.screenshot:
-                win.save_screenshot(opts.screenshot)
+
+    def finish(_state: str = "") -> None:
+        if opts.screenshot:
+            win.save_screenshot(opts.screenshot)
+        if opts.quit_when_done:
             app.quit()
 
+    if opts.autostart:
+        win.scan_finished.connect(finish)
+        QTimer.singleShot(200, win.start_scan)
+    elif opts.quit_when_done or opts.screenshot:
         QTimer.singleShot(300, finish)
-    elif opts.screenshot:
-        QTimer.singleShot(300, lambda: win.save_screenshot(opts.screenshot))
-    return app.exec()
+    rc = app.exec()
+    if opts.autostart and opts.quit_when_done:
+        return 0 if win.outcome and win.outcome[0] == "done" else 1
+    return rc
 
 
 if __name__ == "__main__":  # pragma: no cover

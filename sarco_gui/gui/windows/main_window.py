@@ -1,47 +1,317 @@
-"""The main window. In this first version: the frame of the scanning view, with the device mode
-and the configuration in force; the live panels arrive with the scan engine."""
+"""The scanning window: subject and operator, Start / Pause / Abort / EMERGENCY STOP, the state
+and progress, device status, and the live panels (scan-plane view with the fitted arcs and the
+probe, r / θ ψ / Fr plots, the live ultrasound frame).
+
+Fed only by engine records through :class:`EngineBridge`; the record slot only appends to ring
+buffers, and a 30 Hz timer redraws.
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
-from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QLabel, QMainWindow, QVBoxLayout, QWidget
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtWidgets import (
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QMainWindow,
+    QProgressBar,
+    QPushButton,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
 
 from sarco_gui import __version__
-from sarco_gui.app import GuiOptions
+from sarco_gui.app import GuiOptions, ScanLauncher
 from sarco_gui.config import Config
+from sarco_gui.engine import records as R
+from sarco_gui.gui.bridge import EngineBridge
+from sarco_gui.gui.ring import RingBuffer
+
+__all__ = ["MainWindow"]
+
+TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry
+pg.setConfigOptions(antialias=True, background="w", foreground="k")
+
+
+def _plot(title: str, ylabel: str) -> pg.PlotWidget:
+    w = pg.PlotWidget(title=title)
+    w.setLabel("left", ylabel)
+    w.setLabel("bottom", "time", units="s")
+    w.showGrid(x=True, y=True, alpha=0.3)
+    w.setMinimumHeight(120)
+    return w
 
 
 class MainWindow(QMainWindow):
+    scan_finished = Signal(str)
+
     def __init__(self, config: Config, options: GuiOptions) -> None:
         super().__init__()
-        self.config = config
-        self.options = options
+        self.config, self.options = config, options
+        self.launcher: ScanLauncher | None = None
+        self.outcome: tuple[str, str] | None = None
+        self.state = "Idle"
+        self.bridge = EngineBridge()
+        self.bridge.connect_to(self.on_record)
+        self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)  # t, r, θ, ψ, F, set point
+        self._frame = None
+        self._fit = None
+        self._dirty = False
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
-        self.resize(1280, 800)
-        body = QWidget()
-        lay = QVBoxLayout(body)
-        title = QLabel("sarco_gui")
-        title.setStyleSheet("font-size: 28pt; font-weight: bold;")
-        angles = ", ".join(f"{a:g}" for a in config.capture.angles_deg)
-        info = QLabel(
-            f"Robotic ultrasound scanning for sarcopenia screening\n\n"
-            f"Device: {device}\n"
-            f"Capture angles θ: {angles} °\n"
-            f"Arcs: {config.fit.n_arcs} ({config.fit.method}"
-            f"{', robust' if config.fit.robust else ''})\n"
-            f"Sessions folder: {options.sessions_dir}")
-        info.setStyleSheet("font-size: 13pt;")
-        for w in (title, info):
-            w.setAlignment(Qt.AlignmentFlag.AlignCenter)
-            lay.addWidget(w)
-        self.setCentralWidget(body)
-        self.statusBar().showMessage(f"Ready — {device}")
+        self.resize(1400, 900)
+        self._build(device)
+        self._timer = QTimer(self)
+        self._timer.timeout.connect(self.redraw)
+        self._timer.start(33)
 
+    # --- layout -------------------------------------------------------------------------------
+    def _build(self, device: str) -> None:
+        left = QWidget()
+        lv = QVBoxLayout(left)
+        who = QGroupBox("Subject")
+        form = QFormLayout(who)
+        self.subject = QLineEdit("anonymous")
+        self.operator = QLineEdit("")
+        form.addRow("Pseudonym", self.subject)
+        form.addRow("Operator", self.operator)
+        lv.addWidget(who)
+        self.start_btn = QPushButton("Start scan")
+        self.pause_btn = QPushButton("Pause")
+        self.abort_btn = QPushButton("Abort")
+        self.estop_btn = QPushButton("EMERGENCY STOP\n(Esc)")
+        self.start_btn.setMinimumHeight(56)
+        self.start_btn.setStyleSheet("font-size: 16pt; font-weight: bold;")
+        self.estop_btn.setMinimumHeight(80)
+        self.estop_btn.setStyleSheet("background: #c62828; color: white; font-size: 15pt; "
+                                     "font-weight: bold;")
+        for b in (self.start_btn, self.pause_btn, self.abort_btn):
+            lv.addWidget(b)
+        lv.addWidget(self.estop_btn)
+        self.start_btn.clicked.connect(self.start_scan)
+        self.pause_btn.clicked.connect(self.toggle_pause)
+        self.abort_btn.clicked.connect(self.abort_scan)
+        self.estop_btn.clicked.connect(self.emergency_stop)
+        QShortcut(QKeySequence(Qt.Key.Key_Escape), self, self.emergency_stop)
+        status = QGroupBox("Status")
+        sv = QVBoxLayout(status)
+        self.state_label = QLabel("Idle")
+        self.state_label.setStyleSheet("font-size: 15pt; font-weight: bold;")
+        self.stage_label = QLabel("Ready")
+        self.stage_label.setWordWrap(True)
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 1000)
+        self.remaining = QLabel("")
+        for w in (self.state_label, self.stage_label, self.progress, self.remaining):
+            sv.addWidget(w)
+        lv.addWidget(status)
+        self.devices_label = QLabel(f"Devices: {device}\n(opened when the scan starts)")
+        self.devices_label.setWordWrap(True)
+        lv.addWidget(self.devices_label)
+        self.message = QLabel("")
+        self.message.setWordWrap(True)
+        lv.addWidget(self.message)
+        lv.addStretch(1)
+        left.setMaximumWidth(330)
+
+        self.arc_view = pg.PlotWidget(title="Scan plane (robot frame)")
+        self.arc_view.setAspectLocked(True)
+        self.arc_view.setLabel("bottom", "x", units="mm")
+        self.arc_view.setLabel("left", "y", units="mm")
+        self.arc_view.showGrid(x=True, y=True, alpha=0.3)
+        self.arc_view.addLegend(offset=(5, 5))
+        self.pts_item = self.arc_view.plot([], [], pen=None, symbol="o", symbolSize=2,
+                                           symbolBrush=(90, 90, 90, 120), symbolPen=None,
+                                           name="points")
+        self.out_item = self.arc_view.plot([], [], pen=None, symbol="x", symbolSize=7,
+                                           symbolPen="m", name="outliers")
+        self.alg_item = self.arc_view.plot([], [], pen=pg.mkPen("b", width=1,
+                                                                style=Qt.PenStyle.DashLine),
+                                           name="algebraic circle")
+        self.arc_items = [self.arc_view.plot([], [], pen=pg.mkPen(c, width=3), name=f"arc {i}")
+                          for i, c in enumerate(("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f"), 1)]
+        self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
+
+        self.f_plot = _plot("Radial force Fr", "force [N]")
+        sc = self.config.scan
+        for y, color, style in ((sc.force_setpoint_n, "#2e7d32", Qt.PenStyle.DashLine),
+                                (sc.force_soft_limit_n, "#ef6c00", Qt.PenStyle.DotLine),
+                                (sc.force_hard_limit_n, "#c62828", Qt.PenStyle.SolidLine)):
+            self.f_plot.addItem(pg.InfiniteLine(y, angle=0, pen=pg.mkPen(color, style=style)))
+        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1))
+        self.a_plot = _plot("Arc angle θ and tilt ψ", "angle [°]")
+        self.a_plot.addLegend(offset=(5, 5))
+        self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ")
+        self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ")
+        self.r_plot = _plot("Radial axis r", "r [mm]")
+        self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1))
+        for p in (self.f_plot, self.a_plot, self.r_plot):
+            p.getPlotItem().setDownsampling(auto=True, mode="peak")
+            p.getPlotItem().setClipToView(True)
+
+        self.us_view = pg.PlotWidget(title="Ultrasound")
+        self.us_view.setLabel("bottom", "lateral", units="mm")
+        self.us_view.setLabel("left", "depth", units="mm")
+        self.us_view.invertY(True)
+        self.us_view.setAspectLocked(True)
+        self.us_image = pg.ImageItem(axisOrder="row-major")
+        self.us_view.addItem(self.us_image)
+
+        plots = QWidget()
+        pv = QVBoxLayout(plots)
+        for p in (self.f_plot, self.a_plot, self.r_plot):
+            pv.addWidget(p)
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(self.arc_view)
+        split.addWidget(self.us_view)
+        split.addWidget(plots)
+        split.setSizes([420, 300, 420])
+        body = QWidget()
+        h = QHBoxLayout(body)
+        h.addWidget(left)
+        h.addWidget(split, 1)
+        self.setCentralWidget(body)
+        self._set_buttons(running=False)
+        self.statusBar().showMessage(f"Ready — {device}; sessions go to "
+                                     f"{self.options.sessions_dir}")
+
+    def _set_buttons(self, running: bool) -> None:
+        self.start_btn.setEnabled(not running)
+        self.pause_btn.setEnabled(running)
+        self.abort_btn.setEnabled(running)
+        self.estop_btn.setEnabled(True)  # always
+
+    # --- commands -----------------------------------------------------------------------------
+    def start_scan(self) -> None:
+        if self.launcher is not None and self.launcher.running():
+            return
+        self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
+        self._fit, self._frame, self.outcome = None, None, None
+        self.message.setText("")
+        self.launcher = ScanLauncher(self.config, self.options.sessions_dir,
+                                     speed=self.options.speed,
+                                     subject=self.subject.text().strip() or "anonymous",
+                                     operator=self.operator.text().strip(),
+                                     subscribers=[self.bridge])
+        self.launcher.start()
+        self._set_buttons(running=True)
+        self.pause_btn.setText("Pause")
+        self.stage_label.setText("Connecting to the devices …")
+
+    def toggle_pause(self) -> None:
+        if self.launcher is None:
+            return
+        if self.state == "Paused":
+            self.launcher.resume()
+        else:
+            self.launcher.pause()
+
+    def abort_scan(self) -> None:
+        if self.launcher is not None:
+            self.launcher.abort()
+
+    def emergency_stop(self) -> None:
+        if self.launcher is not None:
+            self.launcher.emergency_stop()
+        self.message.setText("EMERGENCY STOP pressed")
+
+    # --- records (GUI thread) -----------------------------------------------------------------
+    def on_record(self, rec: R.Record) -> None:
+        if isinstance(rec, R.TelemetryRecord):
+            self.tele.append((rec.t_s, rec.r_mm, rec.theta_deg, rec.psi_deg, rec.force_n,
+                              rec.force_setpoint_n))
+            self._dirty = True
+        elif isinstance(rec, R.FrameRecord):
+            self._frame = rec
+        elif isinstance(rec, R.StateChanged):
+            self.state = rec.new
+            self.state_label.setText(rec.new)
+            self.pause_btn.setText("Resume" if rec.new == "Paused" else "Pause")
+        elif isinstance(rec, R.ProgressRecord):
+            self.stage_label.setText(rec.stage)
+            self.progress.setValue(int(rec.fraction * 1000))
+            self.remaining.setText("" if rec.remaining_s is None else
+                                   f"about {math.ceil(rec.remaining_s)} s left in the sweep")
+        elif isinstance(rec, R.FitRecord):
+            self._fit = rec
+            self._draw_fit()
+        elif isinstance(rec, R.SessionStarted):
+            devs = rec.info.get("devices", [])
+            self.devices_label.setText("Devices:\n" + "\n".join(
+                f"{'●' if d['ok'] else '✖'} {d['device']}: {d['state']}" for d in devs))
+        elif isinstance(rec, (R.WarningRecord, R.FaultRecord)):
+            text = rec.message if isinstance(rec, R.WarningRecord) else \
+                f"FAULT: {rec.message} → {rec.reaction}"
+            self.message.setText(text)
+        elif isinstance(rec, R.SessionClosed):
+            self.outcome = (rec.state, rec.reason)
+            self._set_buttons(running=False)
+            self.stage_label.setText(f"{rec.state}: {rec.reason}")
+            where = self.launcher.folder if self.launcher else None
+            self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
+            self.scan_finished.emit(rec.state)
+
+    def _draw_fit(self) -> None:
+        rec = self._fit
+        pts = rec.points_xy
+        step = max(1, len(pts) // 4000)  # the view needs no more to show the band
+        self.pts_item.setData(pts[::step, 0], pts[::step, 1])
+        alg = rec.fit["algebraic"]
+        t = np.linspace(0, 2 * np.pi, 361)
+        self.alg_item.setData(alg["cx"] + alg["r"] * np.sin(t), alg["cy"] + alg["r"] * np.cos(t))
+        for item, arc in zip(self.arc_items, rec.fit["arcs"] + [None] * 4, strict=False):
+            if arc is None:
+                item.setData([], [])
+                continue
+            a = np.radians(np.linspace(arc["start_deg"], arc["end_deg"], 120))
+            item.setData(arc["cx"] + arc["r"] * np.sin(a), arc["cy"] + arc["r"] * np.cos(a))
+
+    def redraw(self) -> None:
+        if self._dirty and len(self.tele):
+            d = self.tele.view()
+            t = d[:, 0]
+            self.f_curve.setData(t, d[:, 4])
+            self.th_curve.setData(t, d[:, 2])
+            self.psi_curve.setData(t, d[:, 3])
+            self.r_curve.setData(t, d[:, 1])
+            _, r, th, psi, _, _ = d[-1]
+            phi = math.radians(th + psi)
+            x, y = r * math.sin(math.radians(th)), r * math.cos(math.radians(th))
+            ux, uy = math.cos(phi), -math.sin(phi)  # across the 38 mm array
+            ax, ay = math.sin(phi), math.cos(phi)
+            self.probe_item.setData([x - 19 * ux, x + 19 * ux, x + 19 * ux + 30 * ax,
+                                     x - 19 * ux + 30 * ax, x - 19 * ux],
+                                    [y - 19 * uy, y + 19 * uy, y + 19 * uy + 30 * ay,
+                                     y - 19 * uy + 30 * ay, y - 19 * uy])
+            self._dirty = False
+        f = self._frame
+        if f is not None:
+            self.us_image.setImage(f.image, autoLevels=False, levels=(0, 255))
+            dz, dl = f.spacing_mm
+            h, w = f.image.shape
+            self.us_image.setRect(-w * dl / 2, 0, w * dl, h * dz)
+            self.us_view.setTitle(f"Ultrasound — θ {f.theta_deg:.1f}°, Fr {f.force_n:.2f} N")
+            self._frame = None
+
+    # --- screenshots and closing --------------------------------------------------------------
     def save_screenshot(self, path: Path) -> None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        self.redraw()
         if not self.grab().save(str(path)):
             raise OSError(f"could not save screenshot to {path}")
+
+    def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if self.launcher is not None and self.launcher.running():
+            self.launcher.abort()
+            self.launcher.wait(30)
+        super().closeEvent(event)

@@ -1,0 +1,63 @@
+"""Real clicks drive the real window: a whole simulated scan, and the emergency stop key."""
+
+import dataclasses
+
+import pytest
+from PySide6.QtCore import Qt
+
+from sarco_gui.app import parse_gui_args
+from sarco_gui.config import Config
+from sarco_gui.gui.windows.main_window import MainWindow
+
+
+def _window(qtbot, tmp_path, **scan):
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan))
+    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"])
+    win = MainWindow(cfg, opts)
+    qtbot.addWidget(win)
+    win.show()
+    qtbot.waitExposed(win)
+    return win
+
+
+def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
+    win = _window(qtbot, tmp_path, theta_start_deg=-10.0, theta_end_deg=0.0)
+    qtbot.keyClicks(win.subject, "S-001")
+    with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
+        qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+        assert not win.start_btn.isEnabled() and win.estop_btn.isEnabled()
+    assert sig.args == ["done"]
+    assert win.state_label.text() == "Done" and win.progress.value() == 1000
+    sessions = list(tmp_path.iterdir())
+    assert len(sessions) == 1 and "S-001" in sessions[0].name
+    assert (sessions[0] / "session.json").exists() and len(win.tele) > 1000
+    assert win.start_btn.isEnabled()
+    win.save_screenshot(tmp_path / "shot.png")
+
+
+@pytest.mark.parametrize("how", ["button", "shortcut"])
+def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
+    win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
+    qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: win.state == "Sweep", timeout=300_000)
+    with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
+        if how == "button":
+            qtbot.mouseClick(win.estop_btn, Qt.MouseButton.LeftButton)
+        else:
+            qtbot.keyClick(win, Qt.Key.Key_Escape)
+    assert sig.args == ["emergency-stop"]
+    assert win.state_label.text() == "EmergencyStop"
+    assert "retracted" in win.outcome[1]
+
+
+def test_pause_and_resume_buttons(qtbot, tmp_path):
+    win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
+    qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: win.state == "Sweep", timeout=300_000)
+    qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
+    assert win.pause_btn.text() == "Resume"
+    with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
+        qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+    assert sig.args == ["done"]
