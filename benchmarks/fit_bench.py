@@ -22,16 +22,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _targets import Targets  # noqa: E402
 
 from sarco_gui.core import circles  # noqa: E402
 from sarco_gui.core.fitting import fit_arcs, fit_circle  # noqa: E402
 
-RESULTS: list[tuple[str, bool, str]] = []
-
-
-def target(name: str, ok: bool, detail: str) -> None:
-    RESULTS.append((name, ok, detail))
-    print(f"  [{'PASS' if ok else 'MISS'}] {name}: {detail}")
+target = Targets()
 
 
 def bench(funcs: dict, budget_s: float, batches: int = 7) -> dict[str, float]:
@@ -303,10 +301,7 @@ def main(argv=None) -> int:
     robust(a.quick)
     paper_method()
     pipeline(a.quick)
-    missed = [r for r in RESULTS if not r[1]]
-    print(f"\n{len(RESULTS) - len(missed)} of {len(RESULTS)} targets met" +
-          ("" if not missed else ": missed " + "; ".join(m[0] for m in missed)))
-    return 1 if (a.check and missed) else 0
+    return target.finish(a.check)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _targets import Targets  # noqa: E402
 
 from sarco_gui.config import Config  # noqa: E402
 from sarco_gui.devices.factory import open_devices  # noqa: E402
@@ -29,12 +32,7 @@ from sarco_gui.store.summary import summarize  # noqa: E402
 
 PAPER = {"force_mean_n": 2.49, "force_sd_n": 0.15, "sweep_s": 12 * 60, "capture_fit_s": 300.0,
          "thickness_sd_mm": 0.35}
-RESULTS: list[tuple[str, bool, str]] = []
-
-
-def target(name: str, ok: bool, detail: str) -> None:
-    RESULTS.append((name, ok, detail))
-    print(f"  [{'PASS' if ok else 'MISS'}] {name}: {detail}")
+target = Targets()
 
 
 def thickness(folder: Path) -> np.ndarray:
@@ -122,10 +120,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for mode in a.modes.split(","):
             report(mode, one_scan(mode, a.quick, Path(tmp)))
-    missed = [r for r in RESULTS if not r[1]]
-    print(f"\n{len(RESULTS) - len(missed)} of {len(RESULTS)} targets met" +
-          ("" if not missed else ": missed " + "; ".join(m[0] for m in missed)))
-    return 1 if (a.check and missed) else 0
+    return target.finish(a.check)
 
 
 if __name__ == "__main__":

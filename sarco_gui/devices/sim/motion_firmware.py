@@ -290,12 +290,17 @@ class MotionFirmware(PtyDevice):
             raise ValueError("no axis given")
         return out
 
+    def _not_ready(self) -> str | None:
+        if not self.enabled:
+            return "NOTENABLED enable the axes first"
+        if not self.homed:
+            return "NOTHOMED home the axes first"
+        return None
+
     def _cmd_move(self, args):
         pairs = self._pairs(args)
-        if not self.enabled:
-            return False, "NOTENABLED enable the axes first"
-        if not self.homed:
-            return False, "NOTHOMED home the axes first"
+        if err := self._not_ready():
+            return False, err
         for n, v in pairs.items():
             s = self.specs[n]
             if not s.soft_min <= v <= s.soft_max:
@@ -310,10 +315,8 @@ class MotionFirmware(PtyDevice):
 
     def _cmd_vel(self, args):
         pairs = self._pairs(args)
-        if not self.enabled:
-            return False, "NOTENABLED enable the axes first"
-        if not self.homed:
-            return False, "NOTHOMED home the axes first"
+        if err := self._not_ready():
+            return False, err
 
         def go():
             for n, v in pairs.items():
