@@ -245,6 +245,7 @@ class ScanEngine:
             raise ScanStopped("fault", "force-calibration",
                               f"force sensor calibration gave a probe of {g.mass_kg:.2f} kg: "
                               "check the sensor and its cable")
+        self.emit(R.CalibrationRecord(self.now(), tuple(g.bias_n), g.mass_kg))
         self.progress("force sensor calibrated", 0.06)
         return g
 

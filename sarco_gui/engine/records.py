@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CloudRecord", "FaultRecord", "FitRecord", "FrameRecord", "PathRecord",
-           "ProgressRecord", "Record", "SessionClosed", "SessionStarted", "StateChanged",
-           "TelemetryRecord", "WarningRecord"]
+__all__ = ["CalibrationRecord", "CloudRecord", "FaultRecord", "FitRecord", "FrameRecord",
+           "PathRecord", "ProgressRecord", "Record", "SessionClosed", "SessionStarted",
+           "StateChanged", "TelemetryRecord", "WarningRecord"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,14 @@ class FrameRecord(Record):
     image: np.ndarray = field(repr=False)
     spacing_mm: tuple[float, float] = (1.0, 1.0)
     truth: dict | None = field(default=None, repr=False)
+
+
+@dataclass(frozen=True)
+class CalibrationRecord(Record):
+    """Force sensor calibration done at the start of the run (probe in air)."""
+
+    force_bias_n: tuple[float, float, float]
+    probe_mass_kg: float
 
 
 @dataclass(frozen=True)

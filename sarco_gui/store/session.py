@@ -141,6 +141,13 @@ class SessionWriter:
                                f"frames/{name}"])
         self.meta.setdefault("frame_spacing_mm", list(r.spacing_mm))
 
+    def _on_CalibrationRecord(self, rec: R.CalibrationRecord) -> None:  # noqa: N802
+        self.meta["calibration"] = {
+            "hand_eye": self.meta.get("config", {}).get("hand_eye"),
+            "force": {"bias_n": list(rec.force_bias_n), "probe_mass_kg": rec.probe_mass_kg,
+                      "method": "least squares in air at psi = -20, 0, 20 deg"}}
+        self._save_meta()
+
     def _on_WarningRecord(self, rec: R.WarningRecord) -> None:  # noqa: N802
         self.meta["warnings"].append({"t_s": rec.t_s, "message": rec.message})
 

@@ -42,6 +42,9 @@ def test_session_folder_holds_what_the_format_says(full_scan):
     assert meta["simulated"]["phantom"] == "bean-curd"
     assert {"algebraic", "arcs"} <= set(meta["fit"]) and len(meta["fit"]["arcs"]) == 2
     assert meta["transitions"][0]["to"] == "Connecting" and meta["transitions"][-1]["to"] == "Done"
+    cal = meta["calibration"]["force"]
+    assert cal["probe_mass_kg"] == pytest.approx(0.35, abs=0.02)  # the twin's probe
+    assert meta["calibration"]["hand_eye"]["translation_mm"] == [0.0, 380.0, 40.0]
     assert len(list((d / "clouds").glob("theta_*.ply"))) == 8
     assert (d / "clouds" / "merged_robot.ply").exists()
     tele = _telemetry(d)
@@ -90,13 +93,17 @@ def test_stepwise_mode(tmp_path):
     assert s["n_frames"] > 40 and res.r_final_mm >= 179
 
 
-def test_implausible_fit_stops_before_any_contact(tmp_path):
+@pytest.mark.parametrize("limit,words", [({"max_radius_mm": 60.0}, "radius 6"),
+                                         ({"max_rms_mm": 0.5}, "RMS"),
+                                         ({"min_points": 100_000}, "only")])
+def test_implausible_fit_stops_before_any_contact(tmp_path, limit, words):
     import dataclasses
 
     cfg = config(**SHORT)
-    cfg = dataclasses.replace(cfg, fit=dataclasses.replace(cfg.fit, max_radius_mm=60.0))
+    cfg = dataclasses.replace(cfg, fit=dataclasses.replace(cfg.fit, **limit))
     res = scan(tmp_path / "s", cfg)
     assert res.outcome[0] == "fault" and "fit implausible" in res.outcome[1]
+    assert words in res.outcome[1]
     tele = _telemetry(res.folder)
     assert max(float(r["force_n"]) for r in tele) < 0.5  # never touched the phantom
     assert not any(r["state"] in ("Approach", "Sweep") for r in tele)
