@@ -137,8 +137,10 @@ class MainWindow(QMainWindow):
         self.alg_item = self.arc_view.plot([], [], pen=pg.mkPen("b", width=1,
                                                                 style=Qt.PenStyle.DashLine),
                                            name="algebraic circle")
-        self.arc_items = [self.arc_view.plot([], [], pen=pg.mkPen(c, width=3), name=f"arc {i}")
-                          for i, c in enumerate(("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f"), 1)]
+        colours = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
+        self.arc_items = [self.arc_view.plot([], [], pen=pg.mkPen(colours[i % 4], width=3),
+                                             name=f"arc {i + 1}")
+                          for i in range(self.config.fit.n_arcs)]
         self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
 
         self.f_plot = _plot("Radial force Fr", "force [N]")
@@ -268,7 +270,8 @@ class MainWindow(QMainWindow):
         alg = rec.fit["algebraic"]
         t = np.linspace(0, 2 * np.pi, 361)
         self.alg_item.setData(alg["cx"] + alg["r"] * np.sin(t), alg["cy"] + alg["r"] * np.cos(t))
-        for item, arc in zip(self.arc_items, rec.fit["arcs"] + [None] * 4, strict=False):
+        arcs = rec.fit["arcs"]
+        for item, arc in zip(self.arc_items, arcs + [None] * len(self.arc_items), strict=False):
             if arc is None:
                 item.setData([], [])
                 continue
