@@ -128,7 +128,9 @@ def test_openigtlink_client_queues_every_frame():
             img = np.full((1, 40, 30), i * 10, np.uint8)
             server.send_message(pyigtl.ImageMessage(img, ijk_to_world_matrix=m, timestamp=i + 1,
                                                     device_name="Image"), wait=True)
-            time.sleep(0.15)
+            # pyigtl keeps only the newest message, so the client polls (every 0.1 s at most);
+            # frames further apart than that are all queued
+            time.sleep(0.3)
         got = []
         for _ in range(40):
             got += client.frames()
