@@ -2,8 +2,9 @@
 
 :class:`IgtlUltrasound` receives IMAGE messages (how PLUS server and many research scanners
 stream) with pyigtl. pyigtl's client keeps only the newest message per device name, so a reader
-thread polls it and queues every new frame (told apart by timestamp). :func:`import_frames`
-reads frames that vendor software saved as a folder of images. The simulated twin is in
+thread takes each one as it arrives (pyigtl looks every 10 ms, so streams up to about 100 fps
+keep every frame) and queues it. :func:`import_frames` reads frames that vendor software saved,
+as a folder of images or a video. The simulated twin is in
 :mod:`sarco_gui.devices.sim.ultrasound`; all give :class:`UltrasoundFrame`.
 """
 
