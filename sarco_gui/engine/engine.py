@@ -137,7 +137,7 @@ class ScanEngine:
         self.sweeper.lift_off()
         self._paused_from = here
         self._to(State.PAUSED, reason)
-        if self.cfg.scan.headless_pause_aborts and not self._subscribers_can_resume():
+        if self.cfg.scan.headless_pause_aborts and not self.interactive:
             raise ScanStopped("aborted", "pause", f"{reason}; no operator to resume the scan")
         self._resume.clear()
         while not self._resume.is_set():
@@ -149,9 +149,6 @@ class ScanEngine:
         self._to(back, "resumed")
 
     interactive = False  # the GUI sets this: someone can press Resume
-
-    def _subscribers_can_resume(self) -> bool:
-        return self.interactive
 
     # --- the run --------------------------------------------------------------------------
     def run(self) -> None:

@@ -2,6 +2,7 @@ import pytest
 
 from sarco_gui.config import DevicesConfig
 from sarco_gui.devices.factory import open_devices
+from sarco_gui.engine.capture import home
 
 
 @pytest.fixture()
@@ -16,7 +17,5 @@ def sim_devices(request):
 
 
 def homed(devs):
-    devs.motion.enable()
-    devs.motion.home()
-    devs.motion.wait_idle(60)
+    home(devs)
     return devs

@@ -9,7 +9,6 @@ background.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -205,7 +204,3 @@ class SimulatedRealSense:
                 pass
         self._dev = None
 
-    @staticmethod
-    def fov_deg(intr: Intrinsics = D435I) -> tuple[float, float]:
-        return (2 * math.degrees(math.atan(intr.width / 2 / intr.fx)),
-                2 * math.degrees(math.atan(intr.height / 2 / intr.fy)))

@@ -74,13 +74,6 @@ class Ellipse:
         n = np.hypot(nx, ny)
         return nx / n, ny / n
 
-    def point_at(self, theta_deg) -> tuple[np.ndarray, np.ndarray]:
-        """Surface point seen from the outline's centre at angle θ (clockwise from vertical)."""
-        t = np.deg2rad(theta_deg)
-        s = self.ray_hit(self.cx, self.cy, np.sin(t), np.cos(t))
-        return self.cx + s * np.sin(t), self.cy + s * np.cos(t)
-
-
 @dataclass(frozen=True)
 class Tissue:
     """Material: how it echoes and how it resists the probe.
@@ -180,20 +173,6 @@ class Model:
     surface_roughness_mm: float = 0.0
     length_mm: float = 300.0
     params: dict = field(default_factory=dict)
-
-    def tissue_at(self, x, y, depth_mm) -> list[Tissue]:
-        """Not vectorised helper for tests: the tissue at a point with its depth below skin."""
-        for b in self.blocks:
-            if b.inside(x, y):
-                return [b.tissue]
-        for e, t in self.bones:
-            if e.inside(x, y):
-                return [t]
-        for layer in self.layers:
-            if layer.top_mm <= depth_mm < layer.bottom_mm:
-                return [layer.tissue]
-        return [self.surface]
-
 
 def _bean_curd() -> Model:
     # Table 3: algebraic centre (16.932, −33.350), R 67.464 mm. The bean curd: about
