@@ -21,6 +21,12 @@ def _window(qtbot, tmp_path, **scan):
     return win
 
 
+def _engine_in(win, state: str) -> bool:
+    """The engine itself (not the window's view of it, which may lag) is in ``state``."""
+    eng = win.launcher.engine if win.launcher else None
+    return eng is not None and eng.state.value == state
+
+
 def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
     win = _window(qtbot, tmp_path, theta_start_deg=-10.0, theta_end_deg=0.0)
     qtbot.keyClicks(win.subject, "S-001")
@@ -40,7 +46,7 @@ def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
 def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
     win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: win.state == "Sweep", timeout=300_000)
+    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
     with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
         if how == "button":
             qtbot.mouseClick(win.estop_btn, Qt.MouseButton.LeftButton)
@@ -54,7 +60,7 @@ def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
 def test_pause_and_resume_buttons(qtbot, tmp_path):
     win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: win.state == "Sweep", timeout=300_000)
+    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
     qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
     assert win.pause_btn.text() == "Resume"

@@ -1,0 +1,46 @@
+"""Drawing helpers shared by the scanning and review windows (plots, arcs, the probe)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyqtgraph as pg
+
+__all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "probe_outline", "time_plot"]
+
+ARC_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
+PROBE_HALF_WIDTH_MM = 19.0  # the 38 mm linear array
+PROBE_LENGTH_MM = 30.0  # drawn length of the probe body along its axis
+
+
+def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidget:
+    w = pg.PlotWidget(title=title)
+    w.setLabel("left", ylabel, units=units)
+    w.setLabel("bottom", "time", units="s")
+    w.showGrid(x=True, y=True, alpha=0.3)
+    w.setMinimumHeight(120)
+    return w
+
+
+def circle_xy(cx: float, cy: float, r: float, n: int = 361) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0, 2 * np.pi, n)
+    return cx + r * np.sin(t), cy + r * np.cos(t)
+
+
+def arc_xy(arc: dict, n: int = 120) -> tuple[np.ndarray, np.ndarray]:
+    """Points of a fitted arc (angles like θ: clockwise from +y)."""
+    a = np.radians(np.linspace(arc["start_deg"], arc["end_deg"], n))
+    return arc["cx"] + arc["r"] * np.sin(a), arc["cy"] + arc["r"] * np.cos(a)
+
+
+def probe_outline(r_mm: float, theta_deg: float, psi_deg: float) -> tuple[list, list]:
+    """The probe in the scan plane: its 38 mm face at radius r on the arch, tilted by ψ."""
+    phi = math.radians(theta_deg + psi_deg)
+    x, y = r_mm * math.sin(math.radians(theta_deg)), r_mm * math.cos(math.radians(theta_deg))
+    ux, uy = math.cos(phi), -math.sin(phi)  # across the array
+    ax, ay = math.sin(phi), math.cos(phi)  # along the probe axis, away from the subject
+    w, length = PROBE_HALF_WIDTH_MM, PROBE_LENGTH_MM
+    xs = [x - w * ux, x + w * ux, x + w * ux + length * ax, x - w * ux + length * ax, x - w * ux]
+    ys = [y - w * uy, y + w * uy, y + w * uy + length * ay, y - w * uy + length * ay, y - w * uy]
+    return xs, ys
