@@ -14,7 +14,7 @@ import platformdirs
 
 from sarco_gui import __version__
 
-__all__ = ["GuiOptions", "default_sessions_dir", "parse_gui_args"]
+__all__ = ["GuiOptions", "default_sessions_dir", "parse_gui_args", "resolve_sessions_dir"]
 
 
 def default_sessions_dir() -> Path:
@@ -25,12 +25,19 @@ def default_sessions_dir() -> Path:
 @dataclass(frozen=True)
 class GuiOptions:
     sim: bool
-    sessions_dir: Path
+    sessions_dir: Path | None  # None: the saved setting, else default_sessions_dir()
     config: Path | None
     screenshot: Path | None
     autostart: bool
     quit_when_done: bool
     speed: float | None = 1.0
+    settings: Path | None = None  # None: default_settings_path()
+    review: Path | None = None  # open this session folder in the review window
+
+
+def resolve_sessions_dir(options: GuiOptions, saved: Path | None) -> Path:
+    """``--sessions-dir``, else the folder chosen in the settings, else the user's data dir."""
+    return options.sessions_dir or saved or default_sessions_dir()
 
 
 def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
@@ -45,7 +52,12 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
     p.add_argument("--sessions-dir", type=Path, default=None, metavar="DIR",
                    help=f"where sessions are saved (default {default_sessions_dir()})")
     p.add_argument("--config", type=Path, default=None, metavar="FILE",
-                   help="TOML configuration file overriding the defaults")
+                   help="TOML configuration file overriding the defaults and saved settings")
+    p.add_argument("--settings", type=Path, default=None, metavar="FILE",
+                   help="where the settings are saved between runs (default: the user's "
+                   "configuration folder)")
+    p.add_argument("--review", type=Path, default=None, metavar="SESSION",
+                   help="open a saved session folder in the review window")
     p.add_argument("--screenshot", type=Path, default=None, metavar="FILE",
                    help="save a PNG of the main window (at the end with --quit-when-done)")
     p.add_argument("--autostart", action="store_true", help="start a scan at once")
@@ -60,9 +72,10 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
         speed = parse_speed(a.speed)
     except ValueError as exc:
         p.error(f"--speed: {exc}")
-    return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir or default_sessions_dir(),
-                      config=a.config, screenshot=a.screenshot, autostart=a.autostart,
-                      quit_when_done=a.quit_when_done, speed=speed)
+    return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir, config=a.config,
+                      screenshot=a.screenshot, autostart=a.autostart,
+                      quit_when_done=a.quit_when_done, speed=speed, settings=a.settings,
+                      review=a.review)
 
 
 class ScanLauncher:

@@ -102,6 +102,15 @@ def build_parser() -> argparse.ArgumentParser:
     summ.add_argument("file", metavar="DIR", type=Path, help="session folder")
     summ.add_argument("--json", action="store_true", help="print one JSON object")
     summ.set_defaults(func=cmd_session_summary)
+    stats = ses_sub.add_parser("stats", help="thickness statistics of a session's measurements",
+                               description="Mean ± SD of each site's thickness across the "
+                               "scan angles, per operator and averaged over operators (the "
+                               "paper's Table 4), from DIR/measurements.jsonl.")
+    stats.add_argument("file", metavar="DIR", type=Path, help="session folder")
+    stats.add_argument("--csv", type=Path, metavar="FILE",
+                       help="also write the statistics (one row per site and operator) to FILE")
+    stats.add_argument("--json", action="store_true", help="print one JSON object")
+    stats.set_defaults(func=cmd_session_stats)
     return parser
 
 
@@ -296,6 +305,50 @@ def cmd_session_summary(args: argparse.Namespace) -> int:
 
     summary = summarize(args.file)
     print(json.dumps(summary, indent=2) if args.json else format_summary(args.file, summary))
+    return 0
+
+
+def cmd_session_stats(args: argparse.Namespace) -> int:
+    import dataclasses  # noqa: PLC0415
+
+    from sarco_gui.errors import SessionFormatError  # noqa: PLC0415
+    from sarco_gui.store.catalog import is_session_folder  # noqa: PLC0415
+    from sarco_gui.store.measurements import LOG_NAME, read_measurements  # noqa: PLC0415
+    from sarco_gui.store.statistics import (  # noqa: PLC0415
+        export_statistics_csv,
+        format_table4,
+        site_statistics,
+        table4,
+    )
+
+    d = args.file
+    if not d.is_dir():
+        raise SessionFormatError("not a folder")
+    if not is_session_folder(d):
+        raise SessionFormatError("not a session folder (no session.json, telemetry.csv or "
+                                 "frames.csv)")
+    if not (d / LOG_NAME).is_file():
+        raise SessionFormatError(f"no measurements yet ({LOG_NAME} not found)")
+    ms, problems = read_measurements(d)
+    rows = site_statistics(ms)
+    if args.csv is not None:
+        try:
+            export_statistics_csv(rows, args.csv)
+        except OSError as exc:
+            raise _UsageError(f"--csv {args.csv}: cannot write ({exc.strerror or exc})") \
+                from None
+    operators = sorted({m.operator for m in ms})
+    if args.json:
+        print(json.dumps({"session": str(d), "n_measurements": len(ms), "operators": operators,
+                          "rows": [dataclasses.asdict(r) for r in rows],
+                          "table4": table4(ms), "problems": problems}, indent=2))
+        return 0
+    print(f"session {d}: {len(ms)} measurements by {len(operators)} operator(s)")
+    print(format_table4(table4(ms)))
+    if args.csv is not None:
+        print(f"wrote {len(rows)} rows to {args.csv}")
+    for p in problems:
+        print(f"problem: {p}")
     return 0
 
 

@@ -31,7 +31,8 @@ from pathlib import Path
 from sarco_gui.core.frames import HandEye
 from sarco_gui.errors import ConfigError
 
-__all__ = ["CaptureConfig", "Config", "DevicesConfig", "FitConfig", "ScanConfig", "load_config"]
+__all__ = ["CaptureConfig", "Config", "DevicesConfig", "FitConfig", "ScanConfig", "load_config",
+           "as_toml", "with_overrides"]
 
 
 @dataclass(frozen=True)
@@ -220,8 +221,8 @@ def _build(cls, table: dict, where: str):
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def load_config(path: str | os.PathLike | None = None) -> Config:
-    """Defaults, overridden by a TOML file when one is given.
+def load_config(path: str | os.PathLike | None = None, base: Config | None = None) -> Config:
+    """``base`` (default: the built-in defaults), overridden by a TOML file when one is given.
 
     Raises
     ------
@@ -230,7 +231,7 @@ def load_config(path: str | os.PathLike | None = None) -> Config:
         message starts with the file name.
     """
     if path is None:
-        return Config()
+        return base or Config()
     p = Path(path)
     try:
         table = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -238,5 +239,32 @@ def load_config(path: str | os.PathLike | None = None) -> Config:
         raise ConfigError(f"{p}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: {exc}") from None
-    cfg = _build(Config, table, str(p))
-    return cfg
+    if base is not None:
+        return with_overrides(base, table, str(p))
+    return _build(Config, table, str(p))
+
+
+def with_overrides(config: Config, table: dict, where: str) -> Config:
+    """``config`` with the sections and keys of ``table`` (TOML-like values) replaced, checked
+    exactly as a configuration file is (same errors, prefixed with ``where``)."""
+    sections = {f.name for f in dataclasses.fields(Config)}
+    for name, values in table.items():
+        if name not in sections:
+            raise ConfigError(f"{where}: unknown section [{name}] "
+                              f"(known: {', '.join(sorted(sections))})")
+        if not isinstance(values, dict):
+            raise ConfigError(f"{where}.{name}: expected a [section]")
+        current = getattr(config, name)
+        merged = {f.name: as_toml(getattr(current, f.name))
+                  for f in dataclasses.fields(current)}
+        merged.update(values)
+        config = dataclasses.replace(config, **{name: _build(type(current), merged,
+                                                             f"{where}.{name}")})
+    return config
+
+
+def as_toml(value):
+    """A setting's value as TOML would spell it (tuples as lists)."""
+    if isinstance(value, tuple):
+        return [as_toml(v) for v in value]
+    return value

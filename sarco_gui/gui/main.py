@@ -5,18 +5,21 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import QCoreApplication, Qt, QTimer
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 from sarco_gui.app import parse_gui_args
-from sarco_gui.config import load_config
+from sarco_gui.config import Config, load_config
 from sarco_gui.errors import SarcoError
-from sarco_gui.gui.windows.main_window import MainWindow
+from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
+from sarco_gui.settings import default_settings_path, load_settings
 
 
 def main(argv: list[str] | None = None) -> int:
     opts = parse_gui_args(sys.argv[1:] if argv is None else argv)
+    if QApplication.instance() is None:  # several 3D views need shared GL contexts
+        QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("sarco_gui")
     app.setOrganizationName("sarco_gui")
@@ -24,18 +27,22 @@ def main(argv: list[str] | None = None) -> int:
     if icon.exists():  # a source checkout or a frozen bundle that ships resources/
         app.setWindowIcon(QIcon(str(icon)))
     try:
-        config = load_config(opts.config)
+        settings = load_settings(opts.settings or default_settings_path())
+        config = load_config(opts.config, base=settings.apply(Config()))
     except SarcoError as exc:
         print(f"sarco-gui: error: {exc}", file=sys.stderr)
         if not opts.quit_when_done and app.platformName() != "offscreen":  # someone to read it
             QMessageBox.critical(None, "sarco_gui: configuration", str(exc))
         return 2
-    win = MainWindow(config, opts)
+    win = MainWindow(config, opts, settings)
     win.show()
+    if opts.review is not None:
+        win.open_review(opts.review)
 
     def finish(_state: str = "") -> None:
         if opts.screenshot:
-            win.save_screenshot(opts.screenshot)
+            shown = win.review_windows[-1] if opts.review and win.review_windows else win
+            save_screenshot(shown, opts.screenshot)
         if opts.quit_when_done:
             app.quit()
 

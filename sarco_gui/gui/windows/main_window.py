@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QShortcut
@@ -30,37 +29,45 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui import __version__
-from sarco_gui.app import GuiOptions, ScanLauncher
+from sarco_gui.app import GuiOptions, ScanLauncher, resolve_sessions_dir
 from sarco_gui.config import Config
 from sarco_gui.engine import records as R
 from sarco_gui.gui.bridge import EngineBridge
+from sarco_gui.gui.dialogs.settings import SettingsDialog
+from sarco_gui.gui.drawing import ARC_COLOURS, arc_xy, circle_xy, probe_outline, time_plot
 from sarco_gui.gui.ring import RingBuffer
+from sarco_gui.settings import UserSettings, default_settings_path, save_settings
 
-__all__ = ["MainWindow"]
+__all__ = ["MainWindow", "save_screenshot"]
+
+
+def save_screenshot(widget: QWidget, path: Path) -> None:
+    """A PNG of ``widget`` as it is on screen."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not widget.grab().save(str(path)):
+        raise OSError(f"could not save screenshot to {path}")
 
 TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
 
 
-def _plot(title: str, ylabel: str) -> pg.PlotWidget:
-    w = pg.PlotWidget(title=title)
-    w.setLabel("left", ylabel)
-    w.setLabel("bottom", "time", units="s")
-    w.showGrid(x=True, y=True, alpha=0.3)
-    w.setMinimumHeight(120)
-    return w
-
-
 class MainWindow(QMainWindow):
     scan_finished = Signal(str)
 
-    def __init__(self, config: Config, options: GuiOptions) -> None:
+    def __init__(self, config: Config, options: GuiOptions,
+                 settings: UserSettings | None = None) -> None:
         super().__init__()
         self.config, self.options = config, options
+        settings = settings or UserSettings({})
+        self.settings_path = options.settings or default_settings_path()
+        self.sessions_dir = resolve_sessions_dir(options, settings.sessions_dir)
+        self._saved_operator = settings.operator
+        self.review_windows: list = []
         self.launcher: ScanLauncher | None = None
         self.outcome: tuple[str, str] | None = None
         self.state = "Idle"
-        self.bridge = EngineBridge()
+        self.bridge = EngineBridge(self)
         self.bridge.connect_to(self.on_record)
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)  # t, r, θ, ψ, F, set point
         self._frame = None
@@ -70,6 +77,7 @@ class MainWindow(QMainWindow):
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
         self._build(device)
+        self._menus()
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.redraw)
         self._timer.start(33)
@@ -81,7 +89,7 @@ class MainWindow(QMainWindow):
         who = QGroupBox("Subject")
         form = QFormLayout(who)
         self.subject = QLineEdit("anonymous")
-        self.operator = QLineEdit("")
+        self.operator = QLineEdit(self._saved_operator)
         form.addRow("Pseudonym", self.subject)
         form.addRow("Operator", self.operator)
         lv.addWidget(who)
@@ -96,6 +104,10 @@ class MainWindow(QMainWindow):
                                      "font-weight: bold;")
         for b in (self.start_btn, self.pause_btn, self.abort_btn):
             lv.addWidget(b)
+        self.settings_btn = QPushButton("Settings …")
+        self.review_btn = QPushButton("Review sessions …")
+        self.settings_btn.clicked.connect(self.open_settings)
+        self.review_btn.clicked.connect(self.open_browser)
         lv.addWidget(self.estop_btn)
         self.start_btn.clicked.connect(self.start_scan)
         self.pause_btn.clicked.connect(self.toggle_pause)
@@ -121,6 +133,8 @@ class MainWindow(QMainWindow):
         self.message.setWordWrap(True)
         lv.addWidget(self.message)
         lv.addStretch(1)
+        lv.addWidget(self.settings_btn)
+        lv.addWidget(self.review_btn)
         left.setMaximumWidth(330)
 
         self.arc_view = pg.PlotWidget(title="Scan plane (robot frame)")
@@ -137,24 +151,22 @@ class MainWindow(QMainWindow):
         self.alg_item = self.arc_view.plot([], [], pen=pg.mkPen("b", width=1,
                                                                 style=Qt.PenStyle.DashLine),
                                            name="algebraic circle")
-        colours = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
-        self.arc_items = [self.arc_view.plot([], [], pen=pg.mkPen(colours[i % 4], width=3),
-                                             name=f"arc {i + 1}")
-                          for i in range(self.config.fit.n_arcs)]
+        self.arc_items: list = []
+        self._rebuild_arc_items()
         self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
 
-        self.f_plot = _plot("Radial force Fr", "force [N]")
+        self.f_plot = time_plot("Radial force Fr", "force [N]")
         sc = self.config.scan
         for y, color, style in ((sc.force_setpoint_n, "#2e7d32", Qt.PenStyle.DashLine),
                                 (sc.force_soft_limit_n, "#ef6c00", Qt.PenStyle.DotLine),
                                 (sc.force_hard_limit_n, "#c62828", Qt.PenStyle.SolidLine)):
             self.f_plot.addItem(pg.InfiniteLine(y, angle=0, pen=pg.mkPen(color, style=style)))
         self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1))
-        self.a_plot = _plot("Arc angle θ and tilt ψ", "angle [°]")
+        self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
         self.a_plot.addLegend(offset=(5, 5))
         self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ")
         self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ")
-        self.r_plot = _plot("Radial axis r", "r [mm]")
+        self.r_plot = time_plot("Radial axis r", "r [mm]")
         self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1))
         for p in (self.f_plot, self.a_plot, self.r_plot):
             p.getPlotItem().setDownsampling(auto=True, mode="peak")
@@ -184,9 +196,62 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(body)
         self._set_buttons(running=False)
         self.statusBar().showMessage(f"Ready — {device}; sessions go to "
-                                     f"{self.options.sessions_dir}")
+                                     f"{self.sessions_dir}")
+
+    def _menus(self) -> None:
+        m = self.menuBar().addMenu("&File")
+        m.addAction("&Review sessions …", QKeySequence.StandardKey.Open, self.open_browser)
+        m.addAction("&Settings …", QKeySequence("Ctrl+,"), self.open_settings)
+        m.addSeparator()
+        m.addAction("&Quit", QKeySequence.StandardKey.Quit, self.close)
+
+    def open_settings(self) -> SettingsDialog | None:
+        """The settings dialog (only between scans: a running scan keeps its settings)."""
+        if self.launcher is not None and self.launcher.running():
+            self.statusBar().showMessage("Settings can be changed when the scan has ended")
+            return None
+        dlg = SettingsDialog(self.config, self.sessions_dir, self)
+        dlg.accepted.connect(lambda: self.apply_settings(dlg.result_config,
+                                                         dlg.result_sessions_dir))
+        dlg.open()
+        return dlg
+
+    def apply_settings(self, config: Config, sessions_dir: Path) -> None:
+        self.config, self.sessions_dir = config, sessions_dir
+        try:
+            save_settings(self.settings_path, config, sessions_dir=sessions_dir,
+                          operator=self.operator.text().strip())
+        except OSError as exc:
+            self.message.setText(f"Settings apply to this run but could not be saved to "
+                                 f"{self.settings_path}: {exc.strerror or exc}")
+        else:
+            self.statusBar().showMessage(f"Settings saved; sessions go to {sessions_dir}")
+        self._rebuild_arc_items()
+
+    def open_browser(self):
+        from sarco_gui.gui.windows.session_browser import SessionBrowser  # noqa: PLC0415
+
+        browser = SessionBrowser(self.sessions_dir, operator=self.operator.text().strip())
+        browser.show()
+        self.review_windows.append(browser)
+        return browser
+
+    def open_review(self, folder: Path):
+        """A review window on one session folder (``sarco-gui --review DIR``)."""
+        from sarco_gui.errors import SarcoError  # noqa: PLC0415
+        from sarco_gui.gui.windows.review_window import ReviewWindow  # noqa: PLC0415
+
+        try:
+            win = ReviewWindow(folder, operator=self.operator.text().strip())
+        except SarcoError as exc:
+            self.message.setText(f"Cannot review {folder}: {exc}")
+            return None
+        win.show()
+        self.review_windows.append(win)
+        return win
 
     def _set_buttons(self, running: bool) -> None:
+        self.settings_btn.setEnabled(not running)
         self.start_btn.setEnabled(not running)
         self.pause_btn.setEnabled(running)
         self.abort_btn.setEnabled(running)
@@ -199,7 +264,7 @@ class MainWindow(QMainWindow):
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
         self._fit, self._frame, self.outcome = None, None, None
         self.message.setText("")
-        self.launcher = ScanLauncher(self.config, self.options.sessions_dir,
+        self.launcher = ScanLauncher(self.config, self.sessions_dir,
                                      speed=self.options.speed,
                                      subject=self.subject.text().strip() or "anonymous",
                                      operator=self.operator.text().strip(),
@@ -262,21 +327,27 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
             self.scan_finished.emit(rec.state)
 
+    def _rebuild_arc_items(self) -> None:
+        """One curve (and legend entry) per configured arc."""
+        for item in self.arc_items:
+            self.arc_view.removeItem(item)
+        self.arc_items = [self.arc_view.plot([], [], pen=pg.mkPen(ARC_COLOURS[i % 4], width=3),
+                                             name=f"arc {i + 1}")
+                          for i in range(self.config.fit.n_arcs)]
+
     def _draw_fit(self) -> None:
         rec = self._fit
         pts = rec.points_xy
         step = max(1, len(pts) // 4000)  # the view needs no more to show the band
         self.pts_item.setData(pts[::step, 0], pts[::step, 1])
         alg = rec.fit["algebraic"]
-        t = np.linspace(0, 2 * np.pi, 361)
-        self.alg_item.setData(alg["cx"] + alg["r"] * np.sin(t), alg["cy"] + alg["r"] * np.cos(t))
+        self.alg_item.setData(*circle_xy(alg["cx"], alg["cy"], alg["r"]))
         arcs = rec.fit["arcs"]
         for item, arc in zip(self.arc_items, arcs + [None] * len(self.arc_items), strict=False):
             if arc is None:
                 item.setData([], [])
                 continue
-            a = np.radians(np.linspace(arc["start_deg"], arc["end_deg"], 120))
-            item.setData(arc["cx"] + arc["r"] * np.sin(a), arc["cy"] + arc["r"] * np.cos(a))
+            item.setData(*arc_xy(arc))
 
     def redraw(self) -> None:
         if self._dirty and len(self.tele):
@@ -287,14 +358,7 @@ class MainWindow(QMainWindow):
             self.psi_curve.setData(t, d[:, 3])
             self.r_curve.setData(t, d[:, 1])
             _, r, th, psi, _, _ = d[-1]
-            phi = math.radians(th + psi)
-            x, y = r * math.sin(math.radians(th)), r * math.cos(math.radians(th))
-            ux, uy = math.cos(phi), -math.sin(phi)  # across the 38 mm array
-            ax, ay = math.sin(phi), math.cos(phi)
-            self.probe_item.setData([x - 19 * ux, x + 19 * ux, x + 19 * ux + 30 * ax,
-                                     x - 19 * ux + 30 * ax, x - 19 * ux],
-                                    [y - 19 * uy, y + 19 * uy, y + 19 * uy + 30 * ay,
-                                     y - 19 * uy + 30 * ay, y - 19 * uy])
+            self.probe_item.setData(*probe_outline(r, th, psi))
             self._dirty = False
         f = self._frame
         if f is not None:
@@ -307,11 +371,8 @@ class MainWindow(QMainWindow):
 
     # --- screenshots and closing --------------------------------------------------------------
     def save_screenshot(self, path: Path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         self.redraw()
-        if not self.grab().save(str(path)):
-            raise OSError(f"could not save screenshot to {path}")
+        save_screenshot(self, path)
 
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
         if self.launcher is not None and self.launcher.running():

@@ -1,0 +1,392 @@
+"""Thickness measurements on ultrasound frames, kept in the session folder beside the frames.
+
+The frames are never touched: every measurement lives in ``measurements.jsonl``, an
+append-only JSON Lines event log (docs/session-format.md). Each line is one event,
+
+    {"event": "add"|"move"|"delete", "cause": "edit"|"undo"|"redo", "at": ISO 8601,
+     "operator": who did it, "measurement": {the whole measurement after the event}}
+
+and the current state is the replay of the log. Undo and redo are written as the inverse (or
+repeated) event, so the file tells the whole history and its replay is what the screen shows.
+Each event is flushed and fsynced as it is written: killing the process loses nothing already
+placed, and a last line cut off mid-write is skipped on reading and reported in ``problems``.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import json
+import math
+import os
+import uuid
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from sarco_gui.errors import SessionFormatError
+
+__all__ = ["CSV_COLUMNS", "LOG_NAME", "SITES", "Measurement", "MeasurementBook", "export_csv",
+           "read_measurements", "thickness_mm"]
+
+SITES = ("bean curd 1 mm", "bean curd 3 mm", "bean curd 5 mm", "subcutaneous fat",
+         "rectus femoris", "vastus intermedius", "custom")
+"""Where a thickness is measured. The paper measures the bean curd at 1, 3 and 5 mm from the
+block's upper-right corner along its upper line; fat, rectus femoris (RF) and vastus
+intermedius (VI) on thighs; ``custom`` carries a free-text label."""
+
+LOG_NAME = "measurements.jsonl"
+EVENTS = ("add", "move", "delete")
+CSV_COLUMNS = ("id", "site", "label", "operator", "frame_index", "theta_deg", "thickness_mm",
+               "p1_x_px", "p1_y_px", "p2_x_px", "p2_y_px", "axial_mm_per_px",
+               "lateral_mm_per_px", "created_at", "modified_at", "frame_file")
+
+
+def _now() -> str:
+    return _dt.datetime.now().astimezone().isoformat(timespec="milliseconds")
+
+
+def _point(p, name: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in p)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be two numbers (x = column, y = row in pixels), "
+                         f"got {p!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"{name} must be finite, got ({x}, {y})")
+    return (x, y)
+
+
+def _spacing(s) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in s)
+    except (TypeError, ValueError):
+        raise ValueError("spacing_mm must be two numbers (axial mm per row, lateral mm per "
+                         f"column), got {s!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
+        raise ValueError(f"spacing_mm must be positive, got ({a}, {b})")
+    return (a, b)
+
+
+def _site(site: str) -> str:
+    if site not in SITES:
+        raise ValueError(f"unknown site {site!r}: expected one of {', '.join(SITES)}")
+    return site
+
+
+def thickness_mm(p1_px, p2_px, spacing_mm) -> float:
+    """Distance in mm between two points given as (x = column, y = row) in pixels.
+
+    ``spacing_mm`` is (axial mm per row, lateral mm per column); sub-pixel points are fine.
+    """
+    (x1, y1), (x2, y2) = _point(p1_px, "p1"), _point(p2_px, "p2")
+    axial, lateral = _spacing(spacing_mm)
+    return math.hypot((x2 - x1) * lateral, (y2 - y1) * axial)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One thickness, between two points placed on one frame."""
+
+    id: str  # uuid4 hex
+    site: str  # one of SITES
+    label: str  # free text for the custom site, else ""
+    operator: str  # who placed it
+    frame_index: int  # the frame's ``index`` in frames.csv
+    frame_file: str  # relative to the session folder
+    theta_deg: float
+    p1_px: tuple[float, float]  # (x = column, y = row)
+    p2_px: tuple[float, float]
+    spacing_mm: tuple[float, float]  # (axial, lateral) mm per pixel
+    thickness_mm: float
+    created_at: str  # ISO 8601 wall clock
+    modified_at: str
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k in ("p1_px", "p2_px", "spacing_mm"):
+            d[k] = list(d[k])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Measurement:
+        """Raises ValueError, KeyError or TypeError when ``d`` is not a valid measurement."""
+        spacing = _spacing(d["spacing_mm"])
+        p1, p2 = _point(d["p1_px"], "p1_px"), _point(d["p2_px"], "p2_px")
+        m = cls(id=str(d["id"]), site=_site(d["site"]), label=str(d.get("label", "")),
+                operator=str(d["operator"]), frame_index=int(d["frame_index"]),
+                frame_file=str(d["frame_file"]), theta_deg=float(d["theta_deg"]),
+                p1_px=p1, p2_px=p2, spacing_mm=spacing,
+                thickness_mm=thickness_mm(p1, p2, spacing),
+                created_at=str(d["created_at"]), modified_at=str(d["modified_at"]))
+        if not m.id:
+            raise ValueError("empty id")
+        return m
+
+
+def _replay(path: Path, state: dict[str, Measurement], seq: dict[str, int],
+            problems: list[str], offset: int = 0, line: int = 1, *,
+            final: bool = True) -> tuple[int, int, bool]:
+    """Apply the events of ``path`` from byte ``offset`` (which starts line number ``line``).
+
+    ``seq`` numbers the measurements in the order they first appear (the order of ``all()``).
+
+    Returns the new offset, the number of the line it starts, and whether the file ends in
+    the middle of a line. With ``final`` a last line without its newline (the program was
+    killed mid-write) is reported and consumed; otherwise it is left for a later call (another
+    book may be writing it right now).
+    """
+    try:
+        with open(path, "rb") as f:
+            f.seek(offset)
+            data = f.read()
+    except FileNotFoundError:
+        return offset, line, False
+    chunks = data.split(b"\n")
+    tail = chunks.pop()  # b"" when the file ends with a newline
+    cut = tail != b""
+    if cut and final:
+        chunks.append(tail)
+    for n, raw in enumerate(chunks, line):
+        if not raw.strip():
+            continue
+        where = f"{path} line {n}"
+        try:
+            ev = json.loads(raw.decode("utf-8"))
+            kind = ev["event"]
+            if kind not in EVENTS:
+                raise ValueError(f"unknown event {kind!r}")
+            m = Measurement.from_dict(ev["measurement"])
+        except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
+            what = "incomplete (the program was stopped mid-write?)" if cut and raw is tail \
+                else f"damaged ({type(exc).__name__}: {str(exc)[:160]})"
+            problems.append(f"{where}: {what}; skipped")
+            continue
+        if kind == "add":
+            state[m.id] = m
+            seq.setdefault(m.id, len(seq))
+        elif m.id not in state:
+            problems.append(f"{where}: {kind} of unknown measurement {m.id}; skipped")
+        elif kind == "move":
+            state[m.id] = m
+        else:
+            del state[m.id]
+    if cut and final:
+        return offset + len(data), line + len(chunks) - 1, True
+    return offset + len(data) - len(tail), line + len(chunks), False
+
+
+def read_measurements(folder: str | Path) -> tuple[list[Measurement], list[str]]:
+    """The measurements of a session folder (replay of its log) and the problems met.
+
+    A folder without ``measurements.jsonl`` has no measurements.
+    """
+    state: dict[str, Measurement] = {}
+    seq: dict[str, int] = {}
+    problems: list[str] = []
+    _replay(Path(folder) / LOG_NAME, state, seq, problems)
+    return _ordered(state, seq), problems
+
+
+def _ordered(state: dict[str, Measurement], seq: dict[str, int]) -> list[Measurement]:
+    """In the order they were first placed."""
+    return sorted(state.values(), key=lambda m: seq[m.id])
+
+
+class MeasurementBook:
+    """One operator's editing session on the measurements of one session folder.
+
+    Loads the current state from ``measurements.jsonl`` and appends every edit to it. Undo and
+    redo cover the edits made through this instance only, newest first; a new edit clears the
+    redo stack. Edits written meanwhile by another book on the same folder are read before
+    each edit, so the state stays that of the file.
+    """
+
+    def __init__(self, folder: str | Path, operator: str) -> None:
+        operator = str(operator).strip()
+        if not operator:
+            raise ValueError("an operator name is needed to measure (measurements are "
+                             "attributed to who placed them)")
+        self.folder = Path(folder)
+        if not self.folder.is_dir():
+            raise SessionFormatError(f"{self.folder}: not a folder")
+        self.path = self.folder / LOG_NAME
+        self.operator = operator
+        self.problems: list[str] = []
+        self._state: dict[str, Measurement] = {}
+        self._seq: dict[str, int] = {}
+        self._offset, self._line, _ = _replay(self.path, self._state, self._seq,
+                                              self.problems)
+        # each entry: (before, after); None for "did not exist"
+        self._undo: list[tuple[Measurement | None, Measurement | None]] = []
+        self._redo: list[tuple[Measurement | None, Measurement | None]] = []
+
+    # --- reading ----------------------------------------------------------------------------
+    def all(self) -> list[Measurement]:
+        self._sync()
+        return _ordered(self._state, self._seq)
+
+    def for_frame(self, frame_index: int) -> list[Measurement]:
+        return [m for m in self.all() if m.frame_index == int(frame_index)]
+
+    def get(self, mid: str) -> Measurement:
+        self._sync()
+        try:
+            return self._state[mid]
+        except KeyError:
+            raise KeyError(f"no measurement with id {mid}") from None
+
+    def __len__(self) -> int:
+        return len(self.all())
+
+    @property
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    @property
+    def can_redo(self) -> bool:
+        return bool(self._redo)
+
+    # --- editing ----------------------------------------------------------------------------
+    def add(self, site: str, frame_index: int, frame_file: str, theta_deg: float, p1, p2,
+            spacing_mm, label: str = "") -> Measurement:
+        """Place a new measurement; raises ValueError for an unknown site or bad points."""
+        _site(site)
+        label = str(label).strip()
+        if label and site != "custom":
+            raise ValueError(f"a label is only for the custom site, not {site!r}")
+        p1, p2 = _point(p1, "p1"), _point(p2, "p2")
+        spacing = _spacing(spacing_mm)
+        theta = float(theta_deg)
+        if not math.isfinite(theta):
+            raise ValueError(f"theta_deg must be finite, got {theta}")
+        now = _now()
+        m = Measurement(id=uuid.uuid4().hex, site=site, label=label, operator=self.operator,
+                        frame_index=int(frame_index), frame_file=str(frame_file),
+                        theta_deg=theta, p1_px=p1, p2_px=p2, spacing_mm=spacing,
+                        thickness_mm=thickness_mm(p1, p2, spacing), created_at=now,
+                        modified_at=now)
+        self._sync()
+        self._write("add", "edit", m)
+        self._edited(None, m)
+        return m
+
+    def move(self, mid: str, p1, p2) -> Measurement:
+        """Move a measurement's two points; its thickness is recomputed."""
+        p1, p2 = _point(p1, "p1"), _point(p2, "p2")
+        old = self.get(mid)
+        new = replace(old, p1_px=p1, p2_px=p2,
+                      thickness_mm=thickness_mm(p1, p2, old.spacing_mm), modified_at=_now())
+        self._write("move", "edit", new)
+        self._edited(old, new)
+        return new
+
+    def delete(self, mid: str) -> None:
+        old = self.get(mid)
+        self._write("delete", "edit", old)
+        self._edited(old, None)
+
+    def undo(self) -> Measurement | None:
+        """Undo this book's last edit; returns the measurement as it is now (None if the undo
+        removed it). Raises IndexError when there is nothing to undo, ValueError when another
+        book changed that measurement since (the edit is then dropped from the stack)."""
+        if not self._undo:
+            raise IndexError("nothing to undo")
+        before, after = self._undo.pop()
+        self._apply(before, after, "undo")
+        self._redo.append((before, after))
+        return before
+
+    def redo(self) -> Measurement | None:
+        """Redo the last undone edit; returns the measurement as it is now."""
+        if not self._redo:
+            raise IndexError("nothing to redo")
+        before, after = self._redo.pop()
+        self._apply(after, before, "redo")
+        self._undo.append((before, after))
+        return after
+
+    # --- internals --------------------------------------------------------------------------
+    def _edited(self, before: Measurement | None, after: Measurement | None) -> None:
+        self._undo.append((before, after))
+        self._redo.clear()
+
+    def _apply(self, target: Measurement | None, current: Measurement | None, cause: str):
+        """Bring one measurement from ``current`` back to ``target`` with one event."""
+        self._sync()
+        m = target or current
+        assert m is not None
+        now_state = self._state.get(m.id)
+        if now_state != current:
+            raise ValueError(f"cannot {cause}: measurement {m.id[:8]} ({m.site}) was changed "
+                             "by another operator since")
+        if current is None:
+            self._write("add", cause, target)
+        elif target is None:
+            self._write("delete", cause, current)
+        else:
+            self._write("move", cause, target)
+
+    def _sync(self) -> None:
+        """Read what other books appended since we last looked."""
+        try:
+            size = self.path.stat().st_size
+        except FileNotFoundError:
+            return
+        if size > self._offset:
+            self._offset, self._line, _ = _replay(self.path, self._state, self._seq,
+                                                  self.problems, self._offset, self._line,
+                                                  final=False)
+
+    def _write(self, kind: str, cause: str, m: Measurement) -> None:
+        event = {"event": kind, "cause": cause, "at": _now(), "operator": self.operator,
+                 "measurement": m.to_dict()}
+        line = json.dumps(event, ensure_ascii=False, separators=(",", ":")) + "\n"
+        data = line.encode("utf-8")
+        new_file = not self.path.exists()
+        fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            size = os.fstat(fd).st_size
+            if size and os.pread(fd, 1, size - 1) != b"\n":
+                data = b"\n" + data  # end the line a killed program left half-written
+            written = os.write(fd, data)  # one write: lines of two books never interleave
+            while written < len(data):
+                written += os.write(fd, data[written:])
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        if new_file:
+            _fsync_dir(self.folder)
+        self._sync()  # replays our event (and any another book wrote just before it)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _num(x: float) -> str:
+    return repr(float(x))
+
+
+def export_csv(measurements: Iterable[Measurement], path: str | Path) -> None:
+    """Write measurements as CSV (columns :data:`CSV_COLUMNS`), atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(CSV_COLUMNS)
+        for m in measurements:
+            w.writerow([m.id, m.site, m.label, m.operator, m.frame_index, _num(m.theta_deg),
+                        _num(m.thickness_mm), _num(m.p1_px[0]), _num(m.p1_px[1]),
+                        _num(m.p2_px[0]), _num(m.p2_px[1]), _num(m.spacing_mm[0]),
+                        _num(m.spacing_mm[1]), m.created_at, m.modified_at, m.frame_file])
+    os.replace(tmp, path)

@@ -1,0 +1,237 @@
+"""Review and measurement, driven with real mouse clicks on a saved twin session."""
+
+import csv
+import dataclasses
+import hashlib
+import json
+import shutil
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QPoint, QPointF, Qt
+
+from sarco_gui.config import Config
+from sarco_gui.devices.factory import open_devices
+from sarco_gui.engine.scan_run import run_scan
+from sarco_gui.gui.windows.review_window import ReviewWindow
+from sarco_gui.gui.windows.session_browser import SessionBrowser
+
+
+@pytest.fixture(scope="module")
+def saved_session(tmp_path_factory):
+    """A short continuous scan of the bean-curd twin, saved once for the module."""
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-12.0,
+                                                            theta_end_deg=0.0))
+    devs = open_devices(cfg.devices, speed=None, hand_eye=cfg.hand_eye)
+    folder = tmp_path_factory.mktemp("review") / "20261213-120000_S-rev_abcdef"
+    try:
+        eng = run_scan(devs, cfg, folder, subject="S-rev", operator="op0")
+    finally:
+        devs.close()
+    assert eng.outcome[0] == "done"
+    return folder
+
+
+@pytest.fixture
+def session(saved_session, tmp_path):
+    """A private copy, so the tests' measurements do not meet."""
+    dst = tmp_path / "sessions" / saved_session.name
+    shutil.copytree(saved_session, dst)
+    return dst
+
+
+def _review(qtbot, folder, operator="op1") -> ReviewWindow:
+    win = ReviewWindow(folder, operator=operator)
+    qtbot.addWidget(win)
+    win.show()
+    qtbot.waitExposed(win)
+    return win
+
+
+def _click_at(qtbot, win: ReviewWindow, x_mm: float, y_mm: float) -> None:
+    """A real left click where the frame shows (x_mm, y_mm)."""
+    qtbot.wait(20)  # let the view settle its range before mapping
+    scene = win.vb.mapViewToScene(QPointF(x_mm, y_mm))
+    pos = win.us_view.mapFromScene(scene)
+    qtbot.mouseClick(win.us_view.viewport(), Qt.MouseButton.LeftButton, pos=QPoint(pos))
+
+
+def _bean_curd_column(truth: dict, spacing, offset_mm: float = 1.0):
+    """The column ``offset_mm`` in from the bean curd's upper-right corner (or the centre column
+    when the corner is outside the frame) and the ground-truth top and bottom there."""
+    top = truth["boundaries_mm"]["bean curd top"]
+    bot = truth["boundaries_mm"]["bean curd bottom"]
+    have = np.flatnonzero(np.isfinite(top) & np.isfinite(bot))
+    assert len(have), "the frame shows no bean curd"
+    dl = spacing[1]
+    c = have[-1] - round(offset_mm / dl) if have[-1] < len(top) - 1 else len(top) // 2
+    return int(c), float(top[c]), float(bot[c])
+
+
+def _frame_with_bean_curd(win: ReviewWindow) -> int:
+    for i in range(win.data.n_frames // 3, win.data.n_frames):
+        t = win.data.frame_truth(i)
+        b = t["boundaries_mm"] if t else {}
+        if "bean curd top" in b and np.isfinite(b["bean curd top"]).any():
+            return i
+    raise AssertionError("no frame crosses the bean curd")
+
+
+def _hashes(folder):
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted((folder / "frames").iterdir())}
+
+
+def test_review_scrubs_frames_with_cursor_and_probe_pose(qtbot, session):
+    win = _review(qtbot, session)
+    n = win.data.n_frames
+    assert n > 20 and win.index == 0
+    qtbot.keyClick(win.slider, Qt.Key.Key_End)
+    assert win.index == n - 1
+    fr = win.data.frames
+    assert win.cursors[0].value() == pytest.approx(fr["t_s"][n - 1])
+    xs, ys = win.probe_item.getData()
+    th = np.radians(fr["theta_deg"][n - 1])
+    face_centre = ((xs[0] + xs[1]) / 2, (ys[0] + ys[1]) / 2)
+    assert face_centre == pytest.approx((fr["r_mm"][n - 1] * np.sin(th),
+                                         fr["r_mm"][n - 1] * np.cos(th)), abs=1e-6)
+    qtbot.keyClick(win.slider, Qt.Key.Key_Home)
+    qtbot.keyClick(win.slider, Qt.Key.Key_PageUp)  # a page forward
+    assert 0 < win.index < n - 1
+    assert f"frame {win.index + 1} of {n}" in win.frame_label.text()
+    with qtbot.waitSignal(win.frame_shown, timeout=5000):
+        qtbot.mouseClick(win.play_btn, Qt.MouseButton.LeftButton)
+    qtbot.mouseClick(win.play_btn, Qt.MouseButton.LeftButton)
+    assert not win._play.isActive()
+
+
+def test_bean_curd_measurement_by_clicks_matches_ground_truth_and_undoes(qtbot, session):
+    before = _hashes(session)
+    win = _review(qtbot, session, operator="op1")
+    i = _frame_with_bean_curd(win)
+    win.show_frame(i)
+    truth = win.data.frame_truth(i)
+    spacing = win.data.spacing_mm
+    c, top, bot = _bean_curd_column(truth, spacing)
+    w = win._shape[1]
+    x = (c + 0.5 - w / 2) * spacing[1]
+    win.site.setCurrentText("bean curd 1 mm")
+    _click_at(qtbot, win, x, top)
+    assert len(win.pending_item.getData()[0]) == 1  # the first point is shown
+    _click_at(qtbot, win, x, bot)
+    ms = win.book.all()
+    assert len(ms) == 1
+    m = ms[0]
+    assert m.site == "bean curd 1 mm" and m.operator == "op1"
+    assert m.frame_index == int(win.data.frames["index"][i])
+    assert m.theta_deg == pytest.approx(win.data.frames["theta_deg"][i])
+    assert abs(m.thickness_mm - (bot - top)) < 0.2
+    assert win.table.rowCount() == 1 and len(win._rois) == 1
+    log = (session / "measurements.jsonl").read_text().splitlines()
+    assert json.loads(log[-1])["event"] == "add"
+
+    qtbot.keyClick(win, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)  # undo
+    assert win.book.all() == [] and win.table.rowCount() == 0 and not win._rois
+    qtbot.mouseClick(win.redo_btn, Qt.MouseButton.LeftButton)
+    assert [x.id for x in win.book.all()] == [m.id]
+    # a second window (another operator, a later day) sees it from the file
+    again = _review(qtbot, session, operator="op2")
+    assert [(x.id, x.thickness_mm) for x in again.book.all()] == [(m.id, m.thickness_mm)]
+    assert _hashes(session) == before  # frames are never touched
+
+
+def test_move_and_delete_a_measurement(qtbot, session):
+    win = _review(qtbot, session)
+    i = _frame_with_bean_curd(win)
+    win.show_frame(i)
+    m = win.add_measurement((100.5, 50.0), (100.5, 150.0))
+    dz = win.data.spacing_mm[0]
+    assert m.thickness_mm == pytest.approx(100 * dz)
+    roi = win._rois[m.id]
+    h = roi.handles[1]["item"]
+    h.setPos(h.pos() + QPointF(0.0, 10 * dz))  # drag the lower handle 10 rows down
+    roi.sigRegionChangeFinished.emit(roi)
+    moved = win.book.all()[0]
+    assert moved.id == m.id and moved.thickness_mm == pytest.approx(110 * dz, rel=1e-6)
+    win.undo()
+    assert win.book.all()[0].thickness_mm == pytest.approx(100 * dz)
+    win._select(m.id)
+    qtbot.mouseClick(win.delete_btn, Qt.MouseButton.LeftButton)
+    assert win.book.all() == []
+    win.undo()
+    assert len(win.book.all()) == 1
+
+
+def test_statistics_view_and_csv_export(qtbot, session, tmp_path):
+    win = _review(qtbot, session, operator="op1")
+    fr = win.data.frames
+    for op, extra in (("op1", 0.0), ("op2", 2.0)):
+        win.operator.setText(op)
+        win._operator_changed()
+        for k, i in enumerate((5, 10, 15)):
+            win.show_frame(i)
+            win.add_measurement((50.5, 10.0), (50.5, 100.0 + 10 * k + extra))
+    stats = win.open_statistics()
+    qtbot.addWidget(stats)
+    rows = [(r.site, r.operator) for r in stats.rows]
+    assert rows == [("bean curd 1 mm", "op1"), ("bean curd 1 mm", "op2"),
+                    ("bean curd 1 mm", "all operators")]
+    dz = win.data.spacing_mm[0]
+    op1 = stats.rows[0]
+    assert op1.n_angles == 3 and op1.mean_mm == pytest.approx(100 * dz)
+    assert op1.sd_mm == pytest.approx(10 * dz)
+    assert stats.rows[2].mean_mm == pytest.approx(101 * dz)
+    assert stats.table.rowCount() == 3 and stats.table.item(2, 1).text() == "all operators"
+    out = tmp_path / "stats.csv"
+    assert stats.export(out)
+    with open(out, newline="") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 3 and float(table[0]["mean_mm"]) == pytest.approx(100 * dz, abs=1e-3)
+    assert len(np.unique(fr["theta_deg"][[5, 10, 15]])) == 3
+
+
+def test_session_browser_lists_and_opens(qtbot, session):
+    browser = SessionBrowser(session.parent, operator="op1")
+    qtbot.addWidget(browser)
+    (session.parent / "not-a-session").mkdir()
+    bad = session.parent / "20261212-080000_broken_000000"
+    bad.mkdir()
+    (bad / "session.json").write_text("{ not json")
+    browser.refresh()
+    assert browser.table.rowCount() == 2
+    texts = {browser.table.item(r, 3).text() for r in range(2)}
+    assert texts == {"done", "unreadable"}
+    row = next(r for r in range(2) if browser.table.item(r, 1).text() == "S-rev")
+    assert browser.table.item(row, 2).text() == "op0"
+    assert int(browser.table.item(row, 4).text()) > 20
+    win = browser.open_row(row)
+    qtbot.addWidget(win)
+    assert win.data.n_frames > 20
+
+
+def test_press_and_drag_measures_too(qtbot, session):
+    from PySide6.QtCore import QEvent
+    from PySide6.QtGui import QMouseEvent
+    from PySide6.QtWidgets import QApplication
+
+    win = _review(qtbot, session)
+    win.show_frame(3)
+    qtbot.wait(20)
+    vp = win.us_view.viewport()
+    a = win.us_view.mapFromScene(win.vb.mapViewToScene(QPointF(0.0, 5.0)))
+    b = win.us_view.mapFromScene(win.vb.mapViewToScene(QPointF(0.0, 25.0)))
+    left, none = Qt.MouseButton.LeftButton, Qt.MouseButton.NoButton
+
+    def send(kind, p, button, buttons):
+        pf = QPointF(p)
+        ev = QMouseEvent(kind, pf, vp.mapToGlobal(pf), button, buttons,
+                         Qt.KeyboardModifier.NoModifier)
+        QApplication.sendEvent(vp, ev)
+
+    send(QEvent.Type.MouseButtonPress, a, left, left)
+    for k in range(1, 11):
+        send(QEvent.Type.MouseMove, a + (b - a) * (k / 10), none, left)
+    send(QEvent.Type.MouseButtonRelease, b, left, none)
+    ms = win.book.all()
+    assert len(ms) == 1 and ms[0].thickness_mm == pytest.approx(20.0, abs=0.2)
