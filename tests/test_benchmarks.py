@@ -24,3 +24,11 @@ def test_scan_bench_quick_runs():
                        cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "targets met" in r.stdout and "radial force SD" in r.stdout
+
+
+def test_gui_bench_quick_3d_runs():
+    """The 3D part only (about 15 s under Xvfb; the scan heartbeat part takes a minute)."""
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gui_bench.py"), "--quick",
+                        "--parts", "3d"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "targets met" in r.stdout and "3D: ≥ 20 redraws/s" in r.stdout

@@ -36,6 +36,7 @@ from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
 from sarco_gui.gui.drawing import ARC_COLOURS, arc_xy, circle_xy, probe_outline, time_plot
 from sarco_gui.gui.ring import RingBuffer
+from sarco_gui.gui.views.cloud3d import CloudView3D
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
 
 __all__ = ["MainWindow", "save_screenshot"]
@@ -73,6 +74,7 @@ class MainWindow(QMainWindow):
         self._frame = None
         self._fit = None
         self._dirty = False
+        self._z_mm = config.capture.scan_z_mm
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -180,12 +182,19 @@ class MainWindow(QMainWindow):
         self.us_image = pg.ImageItem(axisOrder="row-major")
         self.us_view.addItem(self.us_image)
 
+        self.cloud_view = CloudView3D(self.config.capture.angles_deg)
+        self.cloud_view.setMinimumHeight(220)
+        views = self._views = QSplitter(Qt.Orientation.Vertical)
+        views.addWidget(self.cloud_view)
+        views.addWidget(self.arc_view)
+        views.setSizes([420, 480])
+
         plots = QWidget()
         pv = QVBoxLayout(plots)
         for p in (self.f_plot, self.a_plot, self.r_plot):
             pv.addWidget(p)
         split = QSplitter(Qt.Orientation.Horizontal)
-        split.addWidget(self.arc_view)
+        split.addWidget(views)
         split.addWidget(self.us_view)
         split.addWidget(plots)
         split.setSizes([420, 300, 420])
@@ -227,6 +236,11 @@ class MainWindow(QMainWindow):
         else:
             self.statusBar().showMessage(f"Settings saved; sessions go to {sessions_dir}")
         self._rebuild_arc_items()
+        if config.capture.angles_deg != self.cloud_view.angles_deg:  # new colour key
+            old = self.cloud_view
+            self.cloud_view = CloudView3D(config.capture.angles_deg)
+            self._views.replaceWidget(0, self.cloud_view)
+            old.deleteLater()
 
     def open_browser(self):
         from sarco_gui.gui.windows.session_browser import SessionBrowser  # noqa: PLC0415
@@ -263,6 +277,7 @@ class MainWindow(QMainWindow):
             return
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
         self._fit, self._frame, self.outcome = None, None, None
+        self.cloud_view.clear()
         self.message.setText("")
         self.launcher = ScanLauncher(self.config, self.sessions_dir,
                                      speed=self.options.speed,
@@ -294,6 +309,7 @@ class MainWindow(QMainWindow):
     # --- records (GUI thread) -----------------------------------------------------------------
     def on_record(self, rec: R.Record) -> None:
         if isinstance(rec, R.TelemetryRecord):
+            self._z_mm = rec.z_mm
             self.tele.append((rec.t_s, rec.r_mm, rec.theta_deg, rec.psi_deg, rec.force_n,
                               rec.force_setpoint_n))
             self._dirty = True
@@ -308,9 +324,14 @@ class MainWindow(QMainWindow):
             self.progress.setValue(int(rec.fraction * 1000))
             self.remaining.setText("" if rec.remaining_s is None else
                                    f"about {math.ceil(rec.remaining_s)} s left in the sweep")
+        elif isinstance(rec, R.CloudRecord):
+            self.cloud_view.show_camera_cloud(rec.theta_deg, rec.points_mm, rec.z_mm,
+                                              self.config.hand_eye,
+                                              self.config.capture.max_radius_mm)
         elif isinstance(rec, R.FitRecord):
             self._fit = rec
             self._draw_fit()
+            self.cloud_view.set_fit(rec.fit, self._z_mm)
         elif isinstance(rec, R.SessionStarted):
             devs = rec.info.get("devices", [])
             self.devices_label.setText("Devices:\n" + "\n".join(
@@ -359,6 +380,7 @@ class MainWindow(QMainWindow):
             self.r_curve.setData(t, d[:, 1])
             _, r, th, psi, _, _ = d[-1]
             self.probe_item.setData(*probe_outline(r, th, psi))
+            self.cloud_view.set_probe(r, th, psi, self._z_mm)
             self._dirty = False
         f = self._frame
         if f is not None:

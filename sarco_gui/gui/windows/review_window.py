@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
+    QHeaderView,
     QLabel,
     QLineEdit,
     QMainWindow,
@@ -180,7 +181,6 @@ class ReviewWindow(QMainWindow):
             p.addItem(line)
             self.cursors.append(line)
             p.getPlotItem().setDownsampling(auto=True, mode="peak")
-            p.getPlotItem().setClipToView(True)
         self.a_plot.setXLink(self.f_plot)
         self.r_plot.setXLink(self.f_plot)
         plots = QWidget()
@@ -206,13 +206,14 @@ class ReviewWindow(QMainWindow):
         form.addRow("Site", self.site)
         form.addRow("Custom name", self.label)
         self.table = QTableWidget(0, 5)
-        self.table.setHorizontalHeaderLabels(["frame", "θ [°]", "site", "thickness [mm]",
-                                              "operator"])
+        self.table.setHorizontalHeaderLabels(["frame", "θ [°]", "site", "mm", "operator"])
         self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
         self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
         self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         self.table.verticalHeader().setVisible(False)
-        self.table.horizontalHeader().setStretchLastSection(True)
+        hh = self.table.horizontalHeader()
+        hh.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        hh.setSectionResizeMode(2, QHeaderView.ResizeMode.Stretch)
         self.table.itemSelectionChanged.connect(self._table_selected)
         self.delete_btn = QPushButton("Delete")
         self.undo_btn = QPushButton("Undo")
@@ -265,6 +266,8 @@ class ReviewWindow(QMainWindow):
             self.a_plot.plot(t, tel["theta_deg"], pen=pg.mkPen("b", width=1), name="θ")
             self.a_plot.plot(t, tel["psi_deg"], pen=pg.mkPen("m", width=1), name="ψ")
             self.r_plot.plot(t, tel["r_mm"], pen=pg.mkPen("#00838f", width=1))
+            for p in (self.f_plot, self.a_plot, self.r_plot):
+                p.getPlotItem().setXRange(float(t[0]), float(t[-1]), padding=0.02)
         pts = _scan_plane_points(self.data.folder)
         if pts is not None and len(pts):
             step = max(1, len(pts) // 4000)
@@ -441,19 +444,24 @@ class ReviewWindow(QMainWindow):
         self._rois.clear()
         if self.index < 0:
             return
-        for m in self.book.for_frame(int(self.data.frames["index"][self.index])):
+        ms = self.book.for_frame(int(self.data.frames["index"][self.index]))
+        mine = [m for m in ms if m.operator == self.book.operator or m.id == self._selected]
+        for m in ms:
             a, b = self.to_view(m.p1_px), self.to_view(m.p2_px)
             sel = m.id == self._selected
-            roi = pg.LineSegmentROI([a, b], pen=pg.mkPen("#ffeb3b" if sel else "#00e5ff",
-                                                         width=3 if sel else 2))
+            colour = "#ffeb3b" if sel else "#00e5ff" if m in mine else "#80cbc4"
+            roi = pg.LineSegmentROI([a, b], pen=pg.mkPen(colour, width=3 if sel else 2))
             roi.measurement_id = m.id
             roi.sigRegionChangeFinished.connect(self._roi_moved)
             roi.sigClicked.connect(lambda r, _ev: self._select(r.measurement_id))
             roi.setAcceptedMouseButtons(Qt.MouseButton.LeftButton)
-            name = m.label or m.site
-            roi.text = pg.TextItem(f"{name}: {m.thickness_mm:.2f} mm", color="#ffeb3b",
-                                   anchor=(0, 0.5), fill=pg.mkBrush(0, 0, 0, 140))
-            roi.text.setPos(max(a[0], b[0]) + 1.0, (a[1] + b[1]) / 2)
+            # labels for this operator's lines (others' are thinner and unlabelled), stacked
+            # beside the topmost point so close lines do not hide each other
+            text = f"{m.label or m.site}: {m.thickness_mm:.2f} mm" if m in mine else ""
+            roi.text = pg.TextItem(text, color="#ffeb3b", anchor=(0, 0.5),
+                                   fill=pg.mkBrush(0, 0, 0, 140) if text else None)
+            k = mine.index(m) if m in mine else 0
+            roi.text.setPos(max(a[0], b[0]) + 1.0, min(a[1], b[1]) + 2.5 * k)
             self.us_view.addItem(roi)
             self.us_view.addItem(roi.text)
             self._rois[m.id] = roi

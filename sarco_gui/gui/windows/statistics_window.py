@@ -9,6 +9,7 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
     QFileDialog,
     QHBoxLayout,
+    QHeaderView,
     QLabel,
     QMainWindow,
     QPushButton,
@@ -53,7 +54,7 @@ class StatisticsWindow(QMainWindow):
                     item.setFont(f)
                 self.table.setItem(i, j, item)
         self.table.resizeColumnsToContents()
-        self.table.horizontalHeader().setStretchLastSection(True)
+        self.table.horizontalHeader().setSectionResizeMode(0, QHeaderView.ResizeMode.Stretch)
         note = QLabel("Mean and sample SD across the scan angles θ (one value per frame: an "
                       "operator's repeated measurements of a site on the same frame are "
                       "averaged first). The all-operator row averages the operators' means "

@@ -1,0 +1,87 @@
+"""Make the review and statistics screenshots in docs/ from a saved simulated session.
+
+    QT_QPA_PLATFORM=offscreen .venv/bin/python docs/make_screenshots.py SESSION_DIR
+
+The scanning screenshot comes from the app itself::
+
+    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/sarco-gui \\
+        --autostart --quit-when-done --speed max --screenshot docs/screenshot-main.png
+
+Five *simulated* operators measure the bean-curd thickness on the frames nearest
+θ = −40 … 30° at 1, 3 and 5 mm from the block's visible corner (where it reaches full
+thickness; from the frame's centre when the block fills the frame), each click placed at the
+ground-truth boundary plus a random error of about a pixel, the way a person's clicks scatter.
+The numbers in the statistics screenshot are therefore the twin's thickness plus click noise,
+not a clinical result.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtWidgets import QApplication
+
+from sarco_gui.gui.windows.main_window import save_screenshot
+from sarco_gui.gui.windows.review_window import ReviewWindow
+from sarco_gui.store.catalog import open_session
+from sarco_gui.store.measurements import MeasurementBook
+
+ANGLES = (-40, -30, -20, -10, 0, 10, 20, 30)
+SITES = {"bean curd 1 mm": 1.0, "bean curd 3 mm": 3.0, "bean curd 5 mm": 5.0}
+
+
+def measure_like_operators(folder: Path, n_operators: int = 5, click_sd_px: float = 0.8) -> int:
+    data = open_session(folder)
+    rng = np.random.default_rng(7)
+    fr = data.frames
+    n = 0
+    for k in range(1, n_operators + 1):
+        book = MeasurementBook(folder, f"operator {k}")
+        for theta in ANGLES:
+            i = int(np.argmin(np.abs(fr["theta_deg"] - theta)))
+            truth = data.frame_truth(i)
+            top = truth["boundaries_mm"]["bean curd top"]
+            bot = truth["boundaries_mm"]["bean curd bottom"]
+            ok = np.flatnonzero(np.isfinite(top) & np.isfinite(bot))
+            if not len(ok):
+                continue
+            dz, dl = data.spacing_mm
+            # the block's sides are cut radially, so they slant in the frame: count from where
+            # it reaches its full thickness (the corner of its lower face)
+            full = ok[(bot[ok] - top[ok]) > 0.95 * np.median(bot[ok] - top[ok])]
+            corner = full[0] if ok[0] > 0 else len(top) // 2
+            for site, off in SITES.items():
+                c = int(corner + round(off / dl))
+                if c not in set(full) and ok[0] > 0 or not np.isfinite(top[c] + bot[c]):
+                    continue
+                x = c + 0.5 + rng.normal(0, click_sd_px, 2)
+                y1 = top[c] / dz + rng.normal(0, click_sd_px)
+                y2 = bot[c] / dz + rng.normal(0, click_sd_px)
+                book.add(site, int(fr["index"][i]), fr["file"][i], float(fr["theta_deg"][i]),
+                         (x[0], y1), (x[1], y2), data.spacing_mm)
+                n += 1
+    return n
+
+
+def main(folder: str) -> None:
+    folder = Path(folder)
+    docs = Path(__file__).resolve().parent
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    print(f"placed {measure_like_operators(folder)} simulated measurements")
+    win = ReviewWindow(folder, operator="operator 1")
+    win.show()
+    fr = win.data.frames
+    win.show_frame(int(np.argmin(np.abs(fr["theta_deg"] - (-40)))))
+    app.processEvents()
+    save_screenshot(win, docs / "screenshot-review.png")
+    stats = win.open_statistics()
+    stats.resize(900, 560)
+    app.processEvents()
+    save_screenshot(stats, docs / "screenshot-statistics.png")
+    print("saved docs/screenshot-review.png and docs/screenshot-statistics.png")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
