@@ -78,9 +78,132 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
                       review=a.review)
 
 
+# Records the display may skip when the window falls behind (the session has them all).
+_DROPPABLE = ("TelemetryRecord", "FrameRecord", "ProgressRecord")
+_BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
+DISPLAY_CLOUD_POINTS = 8_000  # the window shows at most this many points of each cloud
+
+
+def for_display(rec):
+    """The record as the window needs it: a captured cloud (921 600 camera pixels, most of them
+    invalid) thinned to its valid points, evenly spread, at most ``DISPLAY_CLOUD_POINTS``.
+    The session writer always gets the full record."""
+    import dataclasses  # noqa: PLC0415
+
+    import numpy as np  # noqa: PLC0415
+
+    from sarco_gui.engine import records as R  # noqa: PLC0415
+
+    if not isinstance(rec, R.CloudRecord):
+        return rec
+    pts = rec.points_mm.reshape(-1, 3)
+    valid = np.flatnonzero(pts[:, 2] > 0)
+    if len(valid) > DISPLAY_CLOUD_POINTS:
+        valid = valid[np.linspace(0, len(valid) - 1, DISPLAY_CLOUD_POINTS).astype(np.int64)]
+    return dataclasses.replace(rec, points_mm=np.ascontiguousarray(pts[valid]))
+
+
+def _scan_child(conn, config, sessions_dir: Path, folder: Path, speed, subject: str,
+                operator: str) -> None:
+    """The scan process: devices, engine and session writer, far from the window's GIL.
+
+    Records go to the window in batches from a sender thread, so the control loop never waits
+    on the pipe; commands come back on the same pipe. If the window goes away (the pipe
+    closes) the scan is aborted, which retracts the probe and closes the session.
+    """
+    import collections  # noqa: PLC0415
+    import threading  # noqa: PLC0415
+
+    from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
+    from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
+    from sarco_gui.errors import SarcoError  # noqa: PLC0415
+    from sarco_gui.store.session import SessionWriter  # noqa: PLC0415
+
+    if speed is None:  # "as fast as the machine allows": but never at the window's expense
+        import os  # noqa: PLC0415
+
+        os.nice(10)
+    out: collections.deque = collections.deque()
+    wake = threading.Event()
+    done = threading.Event()
+    dropped = [0]
+
+    def send_loop() -> None:
+        while True:
+            wake.wait(0.05)
+            wake.clear()
+            batch = []
+            while out:
+                batch.append(out.popleft())
+            if batch:
+                try:
+                    conn.send(("records", batch))
+                except OSError:  # the window is gone; the command thread aborts the scan
+                    return
+            if done.is_set() and not out:
+                return
+
+    def to_window(rec) -> None:
+        if len(out) > _BACKLOG and type(rec).__name__ in _DROPPABLE:
+            dropped[0] += 1
+            return
+        out.append(for_display(rec))
+        wake.set()
+
+    try:
+        devs = open_devices(config.devices, speed=speed, hand_eye=config.hand_eye)
+    except SarcoError as exc:
+        folder.rmdir()  # nothing was recorded
+        conn.send(("error", str(exc)))
+        conn.close()
+        return
+    sender = threading.Thread(target=send_loop, name="scan-sender", daemon=True)
+    try:
+        writer = SessionWriter(folder, hand_eye=config.hand_eye)
+        engine = ScanEngine(devs, config, subject=subject, operator=operator)
+        engine.interactive = True
+        engine.subscribe(writer)
+        engine.subscribe(to_window)
+
+        def command_loop() -> None:
+            while True:
+                try:
+                    cmd = conn.recv()
+                except (EOFError, OSError):
+                    engine.abort()  # the window closed or crashed: retract and close
+                    return
+                if cmd == "emergency-stop":
+                    engine.emergency_stop()
+                elif cmd in ("pause", "resume", "abort"):
+                    getattr(engine, cmd)()
+
+        threading.Thread(target=command_loop, name="scan-commands", daemon=True).start()
+        sender.start()
+        try:
+            engine.run()
+        finally:
+            writer.close()
+    finally:
+        devs.close()
+        done.set()
+        wake.set()
+        if sender.is_alive():
+            sender.join(10)
+        try:
+            conn.send(("end", dropped[0]))
+        except OSError:
+            pass
+
+
 class ScanLauncher:
-    """Runs one scan for the GUI in a worker thread: opens the devices there (so the GUI thread
-    never waits on a device), writes the session, and forwards the operator's commands."""
+    """Runs one scan for the GUI in a child process (the devices, their twins, the engine and the
+    session writer), so neither the serial threads nor the simulated world compete with the
+    window for Python's GIL; forwards the operator's commands and delivers the records to the
+    subscribers from a reader thread in this process.
+
+    A closed or crashed window closes the pipe, and the child then aborts the scan (retract,
+    close the session). ``state`` is the engine's state as last reported, ahead of the window.
+    """
 
     def __init__(self, config, sessions_dir: Path, *, speed: float | None = 1.0,
                  subject: str = "anonymous", operator: str = "", subscribers=()) -> None:
@@ -89,49 +212,63 @@ class ScanLauncher:
         self.config, self.sessions_dir, self.speed = config, Path(sessions_dir), speed
         self.subject, self.operator = subject, operator
         self.subscribers = list(subscribers)
-        self.engine = None
         self.folder: Path | None = None
         self.error: str | None = None
-        self._ready = threading.Event()
-        self._estop = False
-        self._thread = threading.Thread(target=self._run, name="scan", daemon=True)
+        self.state = "Idle"
+        self.dropped = 0
+        self._conn = None
+        self._proc = None
+        self._thread = threading.Thread(target=self._read, name="scan", daemon=True)
 
     def start(self) -> None:
+        import multiprocessing as mp  # noqa: PLC0415
+
+        from sarco_gui.store.session import new_session_dir  # noqa: PLC0415
+
+        ctx = mp.get_context("spawn")  # never fork a process that runs Qt
+        self.folder = new_session_dir(self.sessions_dir, self.subject)
+        self._conn, child = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(target=_scan_child, name="sarco-scan",
+                                 args=(child, self.config, self.sessions_dir, self.folder,
+                                       self.speed, self.subject, self.operator))
+        self._proc.start()
+        child.close()
         self._thread.start()
 
-    def _run(self) -> None:
-        from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
-        from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
-        from sarco_gui.errors import SarcoError  # noqa: PLC0415
-        from sarco_gui.store.session import SessionWriter, new_session_dir  # noqa: PLC0415
+    def _deliver(self, rec) -> None:
+        from sarco_gui.engine import records as R  # noqa: PLC0415
 
+        if isinstance(rec, R.StateChanged):
+            self.state = rec.new
+        for s in self.subscribers:
+            s(rec)
+
+    def _read(self) -> None:
+        from sarco_gui.engine import records as R  # noqa: PLC0415
+
+        closed = False
         try:
-            devs = open_devices(self.config.devices, speed=self.speed,
-                                hand_eye=self.config.hand_eye)
-        except SarcoError as exc:
-            self.error = str(exc)
-            self._ready.set()
-            return
-        try:
-            self.folder = new_session_dir(self.sessions_dir, self.subject)
-            writer = SessionWriter(self.folder, hand_eye=self.config.hand_eye)
-            engine = ScanEngine(devs, self.config, subject=self.subject,
-                                operator=self.operator)
-            engine.interactive = True
-            engine.subscribe(writer)
-            for s in self.subscribers:
-                engine.subscribe(s)
-            self.engine = engine
-            self._ready.set()
-            if self._estop:
-                engine.emergency_stop()
-            try:
-                engine.run()
-            finally:
-                writer.close()
+            while True:
+                try:
+                    kind, body = self._conn.recv()
+                except (EOFError, OSError, TypeError, ValueError):  # closed (TypeError: by
+                    break  # another thread of this process, mid-read)
+                if kind == "records":
+                    for rec in body:
+                        closed = closed or isinstance(rec, R.SessionClosed)
+                        self._deliver(rec)
+                elif kind == "error":
+                    self.error = body
+                    self.folder = None
+                elif kind == "end":
+                    self.dropped = body
+                    break
         finally:
-            devs.close()
-            self._ready.set()
+            self._proc.join(30)
+            if not closed:  # never opened, or the scan process died: say so, never hang
+                why = self.error or (f"the scan process ended unexpectedly (exit code "
+                                     f"{self._proc.exitcode})")
+                self._deliver(R.SessionClosed(0.0, "fault", why))
 
     def running(self) -> bool:
         return self._thread.is_alive()
@@ -139,19 +276,21 @@ class ScanLauncher:
     def wait(self, timeout: float | None = None) -> None:
         self._thread.join(timeout)
 
+    def _send(self, cmd: str) -> None:
+        if self._conn is not None and self.running():
+            try:
+                self._conn.send(cmd)
+            except OSError:
+                pass
+
     def pause(self) -> None:
-        if self.engine:
-            self.engine.pause()
+        self._send("pause")
 
     def resume(self) -> None:
-        if self.engine:
-            self.engine.resume()
+        self._send("resume")
 
     def abort(self) -> None:
-        if self.engine:
-            self.engine.abort()
+        self._send("abort")
 
     def emergency_stop(self) -> None:
-        self._estop = True
-        if self.engine:
-            self.engine.emergency_stop()
+        self._send("emergency-stop")

@@ -59,6 +59,7 @@ class ScanEngine:
         self._resume = threading.Event()
         self._abort = threading.Event()
         self._estop = threading.Event()
+        self.estop_lock = threading.Lock()
         self._paused_from: State | None = None
         self._thread: threading.Thread | None = None
         self.sweeper = Sweeper(self)
@@ -104,13 +105,18 @@ class ScanEngine:
         self._resume.set()
 
     def emergency_stop(self) -> None:
-        """Stop every axis now (from this thread), then let the worker retract and close."""
-        self._estop.set()
-        self._resume.set()
-        try:
-            self.devs.motion.emergency_stop()
-        except DeviceError as exc:
-            log.error("e-stop command failed (%s): the worker retries", exc)
+        """Stop every axis now (from this thread), then let the worker retract and close.
+
+        The stop command goes out before the worker learns of it, under ``estop_lock``, which
+        the worker's retract takes too: so the drives are never reset and re-enabled for the
+        retract before the stop has reached them."""
+        with self.estop_lock:
+            try:
+                self.devs.motion.emergency_stop()
+            except DeviceError as exc:
+                log.error("e-stop command failed (%s): the worker retries", exc)
+            self._estop.set()
+            self._resume.set()
 
     def wait(self, timeout: float | None = None) -> bool:
         if self._thread is not None:
@@ -160,7 +166,12 @@ class ScanEngine:
         except ScanStopped as stop:
             self._stop(stop)
         except DeviceError as exc:
-            self._stop(ScanStopped("fault", "device", str(exc)))
+            with self.estop_lock:  # an e-stop in flight (its command sent, not yet flagged)
+                estop = self._estop.is_set()
+            if estop:  # a command refused, or a fault seen, because the axes were just stopped
+                self._stop(ScanStopped("emergency-stop", "estop", "emergency stop pressed"))
+            else:
+                self._stop(ScanStopped("fault", "device", str(exc)))
         except SarcoError as exc:
             self._stop(ScanStopped("fault", "error", str(exc)))
         except Exception as exc:  # noqa: BLE001 - a bug must still leave the probe retracted

@@ -289,11 +289,21 @@ class Sweeper:
     def safe_retract(self, after_estop: bool) -> bool:
         """Retract whatever happened; True when the probe is confirmed away from the skin."""
         m = self.e.devs.motion
-        try:
-            if after_estop or (m.status is not None and not m.status.flag("enabled")):
+
+        def reenable() -> None:
+            with self.e.estop_lock:  # the stop has reached the drives before this
                 m.reset()
                 m.enable()
-            m.velocity(theta=0.0, psi=0.0, r=0.0)
+
+        try:
+            if after_estop or (m.status is not None and not m.status.flag("enabled")):
+                reenable()
+            try:
+                m.velocity(theta=0.0, psi=0.0, r=0.0)
+            except DeviceError as exc:  # the drives were stopped after the status we read
+                log.warning("retract: %s; resetting the drives and retrying", exc)
+                reenable()
+                m.velocity(theta=0.0, psi=0.0, r=0.0)
             m.move(r=R_RETRACTED_MM)
             self.wait_motion(30, "retracting", 0.97, checks=False)
             return m.status is not None and m.status.r_mm >= R_RETRACTED_MM - 1.0

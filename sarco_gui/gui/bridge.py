@@ -47,7 +47,7 @@ class EngineBridge(QObject):
         while q:
             self.record.emit(q.popleft())
             n += 1
-            if n % 64 == 0 and time.perf_counter() > t_end:
+            if time.perf_counter() > t_end:
                 break
         if n:
             self.drained.emit()

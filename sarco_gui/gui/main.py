@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import sys
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from sarco_gui.settings import default_settings_path, load_settings
 
 
 def main(argv: list[str] | None = None) -> int:
+    multiprocessing.freeze_support()  # the scan runs in a child process (also when frozen)
     opts = parse_gui_args(sys.argv[1:] if argv is None else argv)
     if QApplication.instance() is None:  # several 3D views need shared GL contexts
         QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)

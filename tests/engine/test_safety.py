@@ -117,3 +117,40 @@ def test_path_outside_the_workspace_stops_before_contact(tmp_path):
     assert res.outcome[0] == "fault" and "outside the axis limits" in res.outcome[1]
     tele = [r for r in res.records if isinstance(r, R.TelemetryRecord)]
     assert max(t.force_n for t in tele) < 0.5
+
+
+@pytest.mark.parametrize("slow", ["before-sending", "after-sending"])
+def test_emergency_stop_from_another_thread_with_a_slow_stop_command(tmp_path, slow):
+    """The operator's stop reaches the drives before the worker resets them for the retract,
+    and a fault the worker sees because of it counts as the e-stop, however slowly the stop
+    command travels or is acknowledged (the races that once ended an e-stop as a fault)."""
+    from sarco_gui.devices.factory import open_devices
+    from sarco_gui.engine.engine import ScanEngine
+
+    cfg = config(**SHORT)
+    devs = open_devices(cfg.devices, speed=None)
+    try:
+        eng = ScanEngine(devs, cfg)
+        eng.interactive = True
+        in_sweep = threading.Event()
+        eng.subscribe(lambda rec: isinstance(rec, R.StateChanged) and rec.new == "Sweep"
+                      and in_sweep.set())
+        real_stop = devs.motion.emergency_stop
+
+        def slow_stop():
+            if slow == "before-sending":
+                threading.Event().wait(0.3)  # the worker runs on meanwhile
+            real_stop()
+            if slow == "after-sending":
+                threading.Event().wait(0.3)  # the drives are stopped, the flag not yet set
+
+        devs.motion.emergency_stop = slow_stop
+        eng.start()
+        assert in_sweep.wait(120)
+        eng.emergency_stop()
+        assert eng.wait(120)
+        assert eng.outcome[0] == "emergency-stop", eng.outcome
+        assert "retracted" in eng.outcome[1]
+        assert devs.world.motion.axes["r"].actual >= 179.0
+    finally:
+        devs.close()

@@ -22,9 +22,9 @@ def _window(qtbot, tmp_path, **scan):
 
 
 def _engine_in(win, state: str) -> bool:
-    """The engine itself (not the window's view of it, which may lag) is in ``state``."""
-    eng = win.launcher.engine if win.launcher else None
-    return eng is not None and eng.state.value == state
+    """The engine (as its process last reported, not the window's view, which may lag) is in
+    ``state``."""
+    return win.launcher is not None and win.launcher.state == state
 
 
 def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
@@ -52,7 +52,7 @@ def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
             qtbot.mouseClick(win.estop_btn, Qt.MouseButton.LeftButton)
         else:
             qtbot.keyClick(win, Qt.Key.Key_Escape)
-    assert sig.args == ["emergency-stop"]
+    assert sig.args == ["emergency-stop"], win.outcome
     assert win.state_label.text() == "EmergencyStop"
     assert "retracted" in win.outcome[1]
 
@@ -67,3 +67,36 @@ def test_pause_and_resume_buttons(qtbot, tmp_path):
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
         qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
     assert sig.args == ["done"]
+
+
+def test_devices_that_cannot_open_are_reported_and_nothing_is_left_running(qtbot, tmp_path):
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, devices=dataclasses.replace(
+        cfg.devices, motion_port=str(tmp_path / "no-such-port")))
+    opts = parse_gui_args(["--sessions-dir", str(tmp_path / "sessions"), "--speed", "max"])
+    win = MainWindow(cfg, opts)
+    qtbot.addWidget(win)
+    with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
+        qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    assert sig.args == ["fault"]
+    assert "could not start" in win.message.text() and "no-such-port" in win.message.text()
+    assert win.start_btn.isEnabled()
+    assert list((tmp_path / "sessions").iterdir()) == []  # no empty session folder
+
+
+def test_a_window_that_goes_away_mid_sweep_aborts_the_scan_and_retracts(qtbot, tmp_path):
+    import csv
+    import json
+
+    win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
+    qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
+    folder = win.launcher.folder
+    win.launcher._conn.close()  # as if the window's process had crashed
+    win.launcher.wait(120)
+    assert win.launcher._proc.exitcode == 0
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["state"] == "aborted"
+    with open(folder / "telemetry.csv", newline="") as f:
+        last = list(csv.DictReader(f))[-1]
+    assert float(last["r_mm"]) >= 179.0  # retracted

@@ -57,10 +57,25 @@ def _gl_view_class():
     """``GLViewWidget`` that counts its completed redraws (imported lazily: PyOpenGL)."""
     global _gl_view_cls
     if _gl_view_cls is None:
-        import pyqtgraph.opengl as gl
+        import pyqtgraph.opengl  # noqa: F401 - fails here without PyOpenGL
+        from pyqtgraph.opengl.GLViewWidget import GLViewMixin
+        from PySide6.QtGui import QOpenGLContext
+        from PySide6.QtOpenGL import QOpenGLWindow
 
-        class CountingGLView(gl.GLViewWidget):
+        class CountingGLView(GLViewMixin, QOpenGLWindow):
+            """pyqtgraph's GL view as a native window rather than a QOpenGLWidget: a
+            QOpenGLWidget makes Qt compose the *whole* main window through OpenGL on every
+            repaint of any widget, which costs tens of ms per repaint in software OpenGL; a
+            window embedded with ``createWindowContainer`` only redraws itself."""
+
             paint_count = 0
+
+            def __init__(self) -> None:
+                share = QOpenGLContext.globalShareContext()
+                if share is not None:
+                    super().__init__(share, QOpenGLWindow.UpdateBehavior.NoPartialUpdate)
+                else:
+                    super().__init__()
 
             def paintGL(self):  # noqa: N802 - Qt API
                 super().paintGL()
@@ -116,11 +131,14 @@ class CloudView3D(QWidget):
 
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
-        self.view = None  # the GLViewWidget, when OpenGL is available
+        self.view = None  # the GL view (a QOpenGLWindow), when OpenGL is available
+        self.container: QWidget | None = None  # the widget that holds it
         self.unavailable_reason = self._why_no_gl()
         if self.unavailable_reason is None:
             self._build_gl()
-            lay.addWidget(self.view, 1)
+            self.container = QWidget.createWindowContainer(self.view, self)
+            self.container.setMinimumSize(120, 120)
+            lay.addWidget(self.container, 1)
             self.placeholder = None
         else:
             self.placeholder = QLabel(self.unavailable_reason)

@@ -9,11 +9,13 @@ buffers, and a 30 Hz timer redraws.
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
+import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt, QTimer, Signal
-from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtCore import QPoint, QRect, Qt, QTimer, Signal
+from PySide6.QtGui import QKeySequence, QPainter, QShortcut
 from PySide6.QtWidgets import (
     QFormLayout,
     QGroupBox,
@@ -42,14 +44,32 @@ from sarco_gui.settings import UserSettings, default_settings_path, save_setting
 __all__ = ["MainWindow", "save_screenshot"]
 
 
+def _set_text(label: QLabel, text: str) -> None:
+    if label.text() != text:  # an unchanged label still repaints
+        label.setText(text)
+
+
 def save_screenshot(widget: QWidget, path: Path) -> None:
     """A PNG of ``widget`` as it is on screen."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not widget.grab().save(str(path)):
+    pix = widget.grab()
+    views = widget.findChildren(CloudView3D)
+    if views:  # native GL windows are not in a widget grab: paint their frames in
+        painter = QPainter(pix)
+        for v in views:
+            img = v.grab_image() if v.container is not None and v.isVisible() else None
+            if img is not None and not img.isNull():
+                r = v.container.rect()
+                painter.drawImage(QRect(v.container.mapTo(widget, QPoint(0, 0)), r.size()),
+                                  img)
+        painter.end()
+    if not pix.save(str(path)):
         raise OSError(f"could not save screenshot to {path}")
 
 TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry
+LIVE_3D_POINTS = 40_000  # points drawn in the live 3D view (software OpenGL: ~25 ms a frame)
+WORKSPACE_MM = 210.0  # half-width of the scan-plane view before a fit (r reaches 185 mm)
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
 
 
@@ -75,6 +95,8 @@ class MainWindow(QMainWindow):
         self._fit = None
         self._dirty = False
         self._z_mm = config.capture.scan_z_mm
+        self._progress: R.ProgressRecord | None = None
+        self._probe_3d_last: tuple[float, float, float, float] | None = None
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -145,9 +167,14 @@ class MainWindow(QMainWindow):
         self.arc_view.setLabel("left", "y", units="mm")
         self.arc_view.showGrid(x=True, y=True, alpha=0.3)
         self.arc_view.addLegend(offset=(5, 5))
-        self.pts_item = self.arc_view.plot([], [], pen=None, symbol="o", symbolSize=2,
-                                           symbolBrush=(90, 90, 90, 120), symbolPen=None,
-                                           name="points")
+        # a fixed range (the workspace, then the fitted circle): a moving probe must not make
+        # the view re-range, re-lay out its axes and repaint everything 30 times a second
+        self.arc_view.disableAutoRange()
+        self.arc_view.setRange(xRange=(-WORKSPACE_MM, WORKSPACE_MM),
+                               yRange=(-WORKSPACE_MM, WORKSPACE_MM + 30), padding=0)
+        self.pts_item = self.arc_view.plot([], [], pen=None, symbol="s", symbolSize=2,
+                                           symbolBrush=(90, 90, 90, 140), symbolPen=None,
+                                           name="points", antialias=False)
         self.out_item = self.arc_view.plot([], [], pen=None, symbol="x", symbolSize=7,
                                            symbolPen="m", name="outliers")
         self.alg_item = self.arc_view.plot([], [], pen=pg.mkPen("b", width=1,
@@ -163,13 +190,16 @@ class MainWindow(QMainWindow):
                                 (sc.force_soft_limit_n, "#ef6c00", Qt.PenStyle.DotLine),
                                 (sc.force_hard_limit_n, "#c62828", Qt.PenStyle.SolidLine)):
             self.f_plot.addItem(pg.InfiniteLine(y, angle=0, pen=pg.mkPen(color, style=style)))
-        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1))
+        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), antialias=False)
         self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
         self.a_plot.addLegend(offset=(5, 5))
-        self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ")
-        self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ")
+        self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ",
+                                         antialias=False)
+        self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ",
+                                          antialias=False)
         self.r_plot = time_plot("Radial axis r", "r [mm]")
-        self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1))
+        self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1),
+                                        antialias=False)
         for p in (self.f_plot, self.a_plot, self.r_plot):
             p.getPlotItem().setDownsampling(auto=True, mode="peak")
             p.getPlotItem().setClipToView(True)
@@ -182,7 +212,7 @@ class MainWindow(QMainWindow):
         self.us_image = pg.ImageItem(axisOrder="row-major")
         self.us_view.addItem(self.us_image)
 
-        self.cloud_view = CloudView3D(self.config.capture.angles_deg)
+        self.cloud_view = CloudView3D(self.config.capture.angles_deg, max_points=LIVE_3D_POINTS)
         self.cloud_view.setMinimumHeight(220)
         views = self._views = QSplitter(Qt.Orientation.Vertical)
         views.addWidget(self.cloud_view)
@@ -238,7 +268,7 @@ class MainWindow(QMainWindow):
         self._rebuild_arc_items()
         if config.capture.angles_deg != self.cloud_view.angles_deg:  # new colour key
             old = self.cloud_view
-            self.cloud_view = CloudView3D(config.capture.angles_deg)
+            self.cloud_view = CloudView3D(config.capture.angles_deg, max_points=LIVE_3D_POINTS)
             self._views.replaceWidget(0, self.cloud_view)
             old.deleteLater()
 
@@ -278,6 +308,8 @@ class MainWindow(QMainWindow):
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
         self._fit, self._frame, self.outcome = None, None, None
         self.cloud_view.clear()
+        self.arc_view.setRange(xRange=(-WORKSPACE_MM, WORKSPACE_MM),
+                               yRange=(-WORKSPACE_MM, WORKSPACE_MM + 30), padding=0)
         self.message.setText("")
         self.launcher = ScanLauncher(self.config, self.sessions_dir,
                                      speed=self.options.speed,
@@ -320,10 +352,7 @@ class MainWindow(QMainWindow):
             self.state_label.setText(rec.new)
             self.pause_btn.setText("Resume" if rec.new == "Paused" else "Pause")
         elif isinstance(rec, R.ProgressRecord):
-            self.stage_label.setText(rec.stage)
-            self.progress.setValue(int(rec.fraction * 1000))
-            self.remaining.setText("" if rec.remaining_s is None else
-                                   f"about {math.ceil(rec.remaining_s)} s left in the sweep")
+            self._progress = rec  # shown by the 30 Hz redraw: labels repaint the window
         elif isinstance(rec, R.CloudRecord):
             self.cloud_view.show_camera_cloud(rec.theta_deg, rec.points_mm, rec.z_mm,
                                               self.config.hand_eye,
@@ -341,11 +370,16 @@ class MainWindow(QMainWindow):
                 f"FAULT: {rec.message} → {rec.reaction}"
             self.message.setText(text)
         elif isinstance(rec, R.SessionClosed):
+            self._show_progress()
             self.outcome = (rec.state, rec.reason)
             self._set_buttons(running=False)
             self.stage_label.setText(f"{rec.state}: {rec.reason}")
             where = self.launcher.folder if self.launcher else None
-            self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
+            if where is None:
+                self.message.setText(f"The scan could not start: {rec.reason}")
+                self.statusBar().showMessage("No session was recorded")
+            else:
+                self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
             self.scan_finished.emit(rec.state)
 
     def _rebuild_arc_items(self) -> None:
@@ -359,10 +393,16 @@ class MainWindow(QMainWindow):
     def _draw_fit(self) -> None:
         rec = self._fit
         pts = rec.points_xy
-        step = max(1, len(pts) // 4000)  # the view needs no more to show the band
+        step = max(1, len(pts) // 2500)  # the view needs no more to show the band
         self.pts_item.setData(pts[::step, 0], pts[::step, 1])
+        rows = np.asarray(rec.outliers, dtype=np.int64).ravel()  # rows of points_xy
+        rows = rows[(rows >= 0) & (rows < len(pts))]
+        self.out_item.setData(pts[rows, 0], pts[rows, 1])
         alg = rec.fit["algebraic"]
         self.alg_item.setData(*circle_xy(alg["cx"], alg["cy"], alg["r"]))
+        half = alg["r"] + 45.0
+        self.arc_view.setRange(xRange=(alg["cx"] - half, alg["cx"] + half),
+                               yRange=(alg["cy"] - half, alg["cy"] + half), padding=0)
         arcs = rec.fit["arcs"]
         for item, arc in zip(self.arc_items, arcs + [None] * len(self.arc_items), strict=False):
             if arc is None:
@@ -370,7 +410,30 @@ class MainWindow(QMainWindow):
                 continue
             item.setData(*arc_xy(arc))
 
+    def _probe_3d(self, r: float, th: float, psi: float) -> None:
+        """Move the probe in the 3D view at most 5 times a second, and only when it moved: each
+        move re-renders the whole cloud, which software OpenGL does in tens of ms."""
+        now = time.monotonic()
+        last = self._probe_3d_last
+        if last is not None and (now - last[0] < 0.2 or max(
+                abs(r - last[1]), abs(th - last[2]), abs(psi - last[3])) < 0.5):
+            return
+        self._probe_3d_last = (now, r, th, psi)
+        self.cloud_view.set_probe(r, th, psi, self._z_mm)
+
+    def _show_progress(self) -> None:
+        rec, self._progress = self._progress, None
+        if rec is None:
+            return
+        _set_text(self.stage_label, rec.stage)
+        value = int(rec.fraction * 1000)
+        if value != self.progress.value():
+            self.progress.setValue(value)
+        _set_text(self.remaining, "" if rec.remaining_s is None else
+                  f"about {math.ceil(rec.remaining_s)} s left in the sweep")
+
     def redraw(self) -> None:
+        self._show_progress()
         if self._dirty and len(self.tele):
             d = self.tele.view()
             t = d[:, 0]
@@ -380,7 +443,7 @@ class MainWindow(QMainWindow):
             self.r_curve.setData(t, d[:, 1])
             _, r, th, psi, _, _ = d[-1]
             self.probe_item.setData(*probe_outline(r, th, psi))
-            self.cloud_view.set_probe(r, th, psi, self._z_mm)
+            self._probe_3d(r, th, psi)
             self._dirty = False
         f = self._frame
         if f is not None:
