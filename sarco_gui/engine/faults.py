@@ -37,7 +37,7 @@ class FaultInjector:
         if self.fault == "estop":
             self.engine.emergency_stop()  # the operator's button
         elif self.fault == "subject-moves":
-            self.world.inject(self.fault, shift_mm=(0.0, 4.0))
+            self.world.inject(self.fault, shift_mm=(0.0, 2.5))  # a clear jump, below the hard limit
         elif self.fault == "force-spike":
             self.world.inject(self.fault, newtons=15.0, duration_s=0.03)
         else:

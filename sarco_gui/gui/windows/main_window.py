@@ -97,6 +97,7 @@ class MainWindow(QMainWindow):
         self._z_mm = config.capture.scan_z_mm
         self._progress: R.ProgressRecord | None = None
         self._probe_3d_last: tuple[float, float, float, float] | None = None
+        self._us_geometry: tuple | None = None
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -450,8 +451,14 @@ class MainWindow(QMainWindow):
             self.us_image.setImage(f.image, autoLevels=False, levels=(0, 255))
             dz, dl = f.spacing_mm
             h, w = f.image.shape
-            self.us_image.setRect(-w * dl / 2, 0, w * dl, h * dz)
-            self.us_view.setTitle(f"Ultrasound — θ {f.theta_deg:.1f}°, Fr {f.force_n:.2f} N")
+            geometry = (h, w, dz, dl)
+            if geometry != self._us_geometry:  # frame the image once, not on every frame
+                self._us_geometry = geometry
+                self.us_image.setRect(-w * dl / 2, 0, w * dl, h * dz)
+                self.us_view.disableAutoRange()
+                self.us_view.setRange(xRange=(-w * dl / 2, w * dl / 2), yRange=(0, h * dz),
+                                      padding=0.02)
+            self.us_view.setTitle(f"θ {f.theta_deg:.1f}° · Fr {f.force_n:.2f} N")
             self._frame = None
 
     # --- screenshots and closing --------------------------------------------------------------
