@@ -145,7 +145,8 @@ class SessionWriter:
         self.meta["calibration"] = {
             "hand_eye": self.meta.get("config", {}).get("hand_eye"),
             "force": {"bias_n": list(rec.force_bias_n), "probe_mass_kg": rec.probe_mass_kg,
-                      "method": "least squares in air at psi = -20, 0, 20 deg"}}
+                      "method": "least squares in air at psi = -20, 0, 20 deg",
+                      "t_s": rec.t_s}}
         self._save_meta()
 
     def _on_WarningRecord(self, rec: R.WarningRecord) -> None:  # noqa: N802

@@ -1,6 +1,7 @@
 """Real clicks drive the real window: a whole simulated scan, and the emergency stop key."""
 
 import dataclasses
+import math
 
 import pytest
 from PySide6.QtCore import Qt
@@ -38,6 +39,8 @@ def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
     sessions = list(tmp_path.iterdir())
     assert len(sessions) == 1 and "S-001" in sessions[0].name
     assert (sessions[0] / "session.json").exists() and len(win.tele) > 1000
+    force = win.tele.view()[:, 4]  # plotted only once the sensor is calibrated
+    assert math.isnan(force[0]) and abs(force[-1]) < 1.0
     assert win.start_btn.isEnabled()
     win.save_screenshot(tmp_path / "shot.png")
 

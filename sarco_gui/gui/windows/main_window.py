@@ -98,6 +98,7 @@ class MainWindow(QMainWindow):
         self._progress: R.ProgressRecord | None = None
         self._probe_3d_last: tuple[float, float, float, float] | None = None
         self._us_geometry: tuple | None = None
+        self._calibrated = False
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -191,7 +192,8 @@ class MainWindow(QMainWindow):
                                 (sc.force_soft_limit_n, "#ef6c00", Qt.PenStyle.DotLine),
                                 (sc.force_hard_limit_n, "#c62828", Qt.PenStyle.SolidLine)):
             self.f_plot.addItem(pg.InfiniteLine(y, angle=0, pen=pg.mkPen(color, style=style)))
-        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), antialias=False)
+        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), antialias=False,
+                                        connect="finite")
         self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
         self.a_plot.addLegend(offset=(5, 5))
         self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ",
@@ -309,6 +311,7 @@ class MainWindow(QMainWindow):
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
         self._fit, self._frame, self.outcome = None, None, None
         self.cloud_view.clear()
+        self._calibrated = False
         self.arc_view.setRange(xRange=(-WORKSPACE_MM, WORKSPACE_MM),
                                yRange=(-WORKSPACE_MM, WORKSPACE_MM + 30), padding=0)
         self.message.setText("")
@@ -343,7 +346,10 @@ class MainWindow(QMainWindow):
     def on_record(self, rec: R.Record) -> None:
         if isinstance(rec, R.TelemetryRecord):
             self._z_mm = rec.z_mm
-            self.tele.append((rec.t_s, rec.r_mm, rec.theta_deg, rec.psi_deg, rec.force_n,
+            # before the sensor's calibration the force still holds the probe's weight: the
+            # engine watches it, the plot leaves it out (it is not the radial force yet)
+            force = rec.force_n if self._calibrated else math.nan
+            self.tele.append((rec.t_s, rec.r_mm, rec.theta_deg, rec.psi_deg, force,
                               rec.force_setpoint_n))
             self._dirty = True
         elif isinstance(rec, R.FrameRecord):
@@ -354,6 +360,8 @@ class MainWindow(QMainWindow):
             self.pause_btn.setText("Resume" if rec.new == "Paused" else "Pause")
         elif isinstance(rec, R.ProgressRecord):
             self._progress = rec  # shown by the 30 Hz redraw: labels repaint the window
+        elif isinstance(rec, R.CalibrationRecord):
+            self._calibrated = True
         elif isinstance(rec, R.CloudRecord):
             self.cloud_view.show_camera_cloud(rec.theta_deg, rec.points_mm, rec.z_mm,
                                               self.config.hand_eye,

@@ -259,7 +259,11 @@ class ReviewWindow(QMainWindow):
         tel = self.data.telemetry
         if len(tel.get("t_s", ())):
             t = tel["t_s"]
-            self.f_plot.plot(t, tel["force_n"], pen=pg.mkPen("k", width=1))
+            force = np.array(tel["force_n"], dtype=float)
+            cal = ((self.data.meta.get("calibration") or {}).get("force") or {}).get("t_s")
+            if isinstance(cal, int | float):  # before it, the reading held the probe's weight
+                force[t < cal] = np.nan
+            self.f_plot.plot(t, force, pen=pg.mkPen("k", width=1), connect="finite")
             self.f_plot.plot(t, tel["force_setpoint_n"],
                              pen=pg.mkPen("#2e7d32", style=Qt.PenStyle.DashLine))
             self.a_plot.addLegend(offset=(5, 5))
