@@ -33,6 +33,8 @@ class GuiOptions:
     speed: float | None = 1.0
     settings: Path | None = None  # None: default_settings_path()
     review: Path | None = None  # open this session folder in the review window
+    subject: str | None = None  # pre-filled pseudonym and operator (demos, unattended runs)
+    operator: str | None = None
 
 
 def resolve_sessions_dir(options: GuiOptions, saved: Path | None) -> Path:
@@ -60,6 +62,9 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
                    help="open a saved session folder in the review window")
     p.add_argument("--screenshot", type=Path, default=None, metavar="FILE",
                    help="save a PNG of the main window (at the end with --quit-when-done)")
+    p.add_argument("--subject", default=None, metavar="PSEUDONYM",
+                   help="the subject's pseudonym (pre-filled)")
+    p.add_argument("--operator", default=None, metavar="NAME", help="the operator (pre-filled)")
     p.add_argument("--autostart", action="store_true", help="start a scan at once")
     p.add_argument("--quit-when-done", action="store_true",
                    help="quit when the scan ends (or at once if none was started)")
@@ -75,7 +80,7 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
     return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir, config=a.config,
                       screenshot=a.screenshot, autostart=a.autostart,
                       quit_when_done=a.quit_when_done, speed=speed, settings=a.settings,
-                      review=a.review)
+                      review=a.review, subject=a.subject, operator=a.operator)
 
 
 # Records the display may skip when the window falls behind (the session has them all).

@@ -83,7 +83,7 @@ class MainWindow(QMainWindow):
         settings = settings or UserSettings({})
         self.settings_path = options.settings or default_settings_path()
         self.sessions_dir = resolve_sessions_dir(options, settings.sessions_dir)
-        self._saved_operator = settings.operator
+        self._saved_operator = options.operator or settings.operator
         self.review_windows: list = []
         self.launcher: ScanLauncher | None = None
         self.outcome: tuple[str, str] | None = None
@@ -114,7 +114,7 @@ class MainWindow(QMainWindow):
         lv = QVBoxLayout(left)
         who = QGroupBox("Subject")
         form = QFormLayout(who)
-        self.subject = QLineEdit("anonymous")
+        self.subject = QLineEdit(self.options.subject or "anonymous")
         self.operator = QLineEdit(self._saved_operator)
         form.addRow("Pseudonym", self.subject)
         form.addRow("Operator", self.operator)
