@@ -1,7 +1,6 @@
 """Review and measurement, driven with real mouse clicks on a saved twin session."""
 
 import csv
-import dataclasses
 import hashlib
 import json
 import shutil
@@ -10,34 +9,15 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QPoint, QPointF, Qt
 
-from sarco_gui.config import Config
-from sarco_gui.devices.factory import open_devices
-from sarco_gui.engine.scan_run import run_scan
 from sarco_gui.gui.windows.review_window import ReviewWindow
 from sarco_gui.gui.windows.session_browser import SessionBrowser
 
 
-@pytest.fixture(scope="module")
-def saved_session(tmp_path_factory):
-    """A short continuous scan of the bean-curd twin, saved once for the module."""
-    cfg = Config()
-    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-12.0,
-                                                            theta_end_deg=0.0))
-    devs = open_devices(cfg.devices, speed=None, hand_eye=cfg.hand_eye)
-    folder = tmp_path_factory.mktemp("review") / "20261213-120000_S-rev_abcdef"
-    try:
-        eng = run_scan(devs, cfg, folder, subject="S-rev", operator="op0")
-    finally:
-        devs.close()
-    assert eng.outcome[0] == "done"
-    return folder
-
-
 @pytest.fixture
-def session(saved_session, tmp_path):
-    """A private copy, so the tests' measurements do not meet."""
-    dst = tmp_path / "sessions" / saved_session.name
-    shutil.copytree(saved_session, dst)
+def session(scanned_session, tmp_path):
+    """A private copy of the shared scan, so the tests' measurements do not meet."""
+    dst = tmp_path / "sessions" / scanned_session.name
+    shutil.copytree(scanned_session, dst)
     return dst
 
 
@@ -202,8 +182,8 @@ def test_session_browser_lists_and_opens(qtbot, session):
     assert browser.table.rowCount() == 2
     texts = {browser.table.item(r, 3).text() for r in range(2)}
     assert texts == {"done", "unreadable"}
-    row = next(r for r in range(2) if browser.table.item(r, 1).text() == "S-rev")
-    assert browser.table.item(row, 2).text() == "op0"
+    row = next(r for r in range(2) if browser.table.item(r, 1).text() == "subj")
+    assert browser.table.item(row, 2).text() == "op A"
     assert int(browser.table.item(row, 4).text()) > 20
     win = browser.open_row(row)
     qtbot.addWidget(win)
