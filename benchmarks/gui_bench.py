@@ -154,7 +154,7 @@ def _redraw_ms(app, win, rows: int, reps: int, whole: bool = False) -> np.ndarra
             i += 1
         win._dirty = True
         t0 = time.perf_counter()
-        win.redraw()
+        win.redraw_all()  # plots and views: the worst case
         for w in (win,) if whole else (win.f_plot, win.a_plot, win.r_plot):
             w.repaint()  # paint now, not at the next event-loop pass
         app.processEvents()  # and the deferred scene updates

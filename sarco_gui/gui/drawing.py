@@ -20,6 +20,7 @@ def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidge
     w.setLabel("bottom", "time", units="s")
     w.showGrid(x=True, y=True, alpha=0.3)
     w.setMinimumHeight(120)
+    w.getAxis("left").setWidth(52)  # fixed: a tick label growing a digit must not re-lay out
     return w
 
 

@@ -99,6 +99,8 @@ class MainWindow(QMainWindow):
         self._probe_3d_last: tuple[float, float, float, float] | None = None
         self._us_geometry: tuple | None = None
         self._calibrated = False
+        self._phase = False
+        self._pose: tuple[float, float, float] | None = None
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -442,7 +444,19 @@ class MainWindow(QMainWindow):
                   f"about {math.ceil(rec.remaining_s)} s left in the sweep")
 
     def redraw(self) -> None:
-        self._show_progress()
+        """The 30 Hz timer: the telemetry plots on one tick, the views on the next (15 Hz each),
+        so no single repaint has to draw every panel."""
+        self._phase = not self._phase
+        if self._phase:
+            self._redraw_plots()
+        else:
+            self._redraw_views()
+
+    def redraw_all(self) -> None:
+        self._redraw_plots()
+        self._redraw_views()
+
+    def _redraw_plots(self) -> None:
         if self._dirty and len(self.tele):
             d = self.tele.view()
             t = d[:, 0]
@@ -450,10 +464,16 @@ class MainWindow(QMainWindow):
             self.th_curve.setData(t, d[:, 2])
             self.psi_curve.setData(t, d[:, 3])
             self.r_curve.setData(t, d[:, 1])
-            _, r, th, psi, _, _ = d[-1]
+            self._pose = tuple(d[-1, 1:4])
+            self._dirty = False
+
+    def _redraw_views(self) -> None:
+        self._show_progress()
+        if self._pose is not None:
+            r, th, psi = self._pose
             self.probe_item.setData(*probe_outline(r, th, psi))
             self._probe_3d(r, th, psi)
-            self._dirty = False
+            self._pose = None
         f = self._frame
         if f is not None:
             self.us_image.setImage(f.image, autoLevels=False, levels=(0, 255))
@@ -471,7 +491,7 @@ class MainWindow(QMainWindow):
 
     # --- screenshots and closing --------------------------------------------------------------
     def save_screenshot(self, path: Path) -> None:
-        self.redraw()
+        self.redraw_all()
         save_screenshot(self, path)
 
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
