@@ -139,9 +139,12 @@ def _state(dev, sleep) -> str:
         rate = "no status stream" if dev.status is None else "status streaming"
         return f"ok ({dev.firmware}, {rate})"
     if isinstance(dev, ForceSensor):
-        sleep(0.05)
-        if dev.latest is None:
-            return "open, but no readings yet"
+        for _ in range(10):  # up to 0.5 s for the first frame (a process just started)
+            sleep(0.05)
+            if dev.latest is not None:
+                break
+        else:
+            return "open, but no readings in 0.5 s"
         return f"ok ({dev.frames} frames, Fy {dev.latest.fy:+.2f} N raw)"
     if getattr(dev, "kind", "") == "ultrasound":
         dev.frames()
