@@ -188,6 +188,12 @@ def _scan_child(conn, config, sessions_dir: Path, folder: Path, speed, subject: 
             engine.run()
         finally:
             writer.close()
+    except Exception as exc:  # the scan could not start (or its files not close): say why
+        try:
+            conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        except OSError:
+            pass
+        raise
     finally:
         devs.close()
         done.set()
@@ -262,9 +268,11 @@ class ScanLauncher:
                     for rec in body:
                         closed = closed or isinstance(rec, R.SessionClosed)
                         self._deliver(rec)
-                elif kind == "error":
+                elif kind == "error":  # nothing recorded: the devices did not open
                     self.error = body
                     self.folder = None
+                elif kind == "failed":
+                    self.error = body
                 elif kind == "end":
                     self.dropped = body
                     break

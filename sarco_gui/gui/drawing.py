@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pyqtgraph as pg
 
-__all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "probe_outline", "time_plot"]
+__all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "fix_axes", "probe_outline", "time_plot"]
 
 ARC_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
 PROBE_HALF_WIDTH_MM = 19.0  # the 38 mm linear array
@@ -20,7 +20,16 @@ def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidge
     w.setLabel("bottom", "time", units="s")
     w.showGrid(x=True, y=True, alpha=0.3)
     w.setMinimumHeight(120)
-    w.getAxis("left").setWidth(52)  # fixed: a tick label growing a digit must not re-lay out
+    fix_axes(w)
+    return w
+
+
+def fix_axes(w: pg.PlotWidget) -> pg.PlotWidget:
+    """Fixed axis sizes. Left to themselves, axes resize to their tick labels; in a view with
+    a locked aspect ratio that changes the range, hence the labels, hence the size again — a
+    layout loop that can keep the GUI thread repainting forever."""
+    w.getAxis("left").setWidth(56)
+    w.getAxis("bottom").setHeight(40)
     return w
 
 

@@ -103,3 +103,21 @@ def test_a_window_that_goes_away_mid_sweep_aborts_the_scan_and_retracts(qtbot, t
     with open(folder / "telemetry.csv", newline="") as f:
         last = list(csv.DictReader(f))[-1]
     assert float(last["r_mm"]) >= 179.0  # retracted
+
+
+def test_a_scan_that_cannot_write_its_session_says_why(qtbot, tmp_path, monkeypatch):
+    import sarco_gui.store.session as session
+
+    real = session.new_session_dir
+
+    def blocked(root, subject):  # a file where the frames folder must go
+        d = real(root, subject)
+        (d / "frames").write_text("not a folder")
+        return d
+
+    monkeypatch.setattr(session, "new_session_dir", blocked)
+    win = _window(qtbot, tmp_path)
+    with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
+        qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    assert sig.args == ["fault"]
+    assert "FileExistsError" in win.stage_label.text() and win.start_btn.isEnabled()

@@ -36,7 +36,14 @@ from sarco_gui.config import Config
 from sarco_gui.engine import records as R
 from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
-from sarco_gui.gui.drawing import ARC_COLOURS, arc_xy, circle_xy, probe_outline, time_plot
+from sarco_gui.gui.drawing import (
+    ARC_COLOURS,
+    arc_xy,
+    circle_xy,
+    fix_axes,
+    probe_outline,
+    time_plot,
+)
 from sarco_gui.gui.ring import RingBuffer
 from sarco_gui.gui.views.cloud3d import CloudView3D
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
@@ -167,6 +174,7 @@ class MainWindow(QMainWindow):
 
         self.arc_view = pg.PlotWidget(title="Scan plane (robot frame)")
         self.arc_view.setAspectLocked(True)
+        fix_axes(self.arc_view)
         self.arc_view.setLabel("bottom", "x", units="mm")
         self.arc_view.setLabel("left", "y", units="mm")
         self.arc_view.showGrid(x=True, y=True, alpha=0.3)
@@ -214,6 +222,7 @@ class MainWindow(QMainWindow):
         self.us_view.setLabel("left", "depth", units="mm")
         self.us_view.invertY(True)
         self.us_view.setAspectLocked(True)
+        fix_axes(self.us_view)
         self.us_image = pg.ImageItem(axisOrder="row-major")
         self.us_view.addItem(self.us_image)
 

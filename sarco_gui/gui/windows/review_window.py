@@ -37,7 +37,14 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from sarco_gui.gui.drawing import ARC_COLOURS, arc_xy, circle_xy, probe_outline, time_plot
+from sarco_gui.gui.drawing import (
+    ARC_COLOURS,
+    arc_xy,
+    circle_xy,
+    fix_axes,
+    probe_outline,
+    time_plot,
+)
 from sarco_gui.store.catalog import SessionData, open_session
 from sarco_gui.store.measurements import SITES, Measurement, MeasurementBook
 
@@ -142,6 +149,7 @@ class ReviewWindow(QMainWindow):
         self.us_view.setLabel("left", "depth", units="mm")
         self.us_view.invertY(True)
         self.us_view.setAspectLocked(True)
+        fix_axes(self.us_view)
         self.us_image = pg.ImageItem(axisOrder="row-major")
         self.us_view.addItem(self.us_image)
         self.pending_item = pg.ScatterPlotItem(size=9, pen=pg.mkPen("y", width=2), brush=None)
@@ -167,6 +175,7 @@ class ReviewWindow(QMainWindow):
 
         self.arc_view = pg.PlotWidget(title="Scan plane (robot frame)")
         self.arc_view.setAspectLocked(True)
+        fix_axes(self.arc_view)
         self.arc_view.setLabel("bottom", "x", units="mm")
         self.arc_view.setLabel("left", "y", units="mm")
         self.arc_view.showGrid(x=True, y=True, alpha=0.3)
