@@ -25,9 +25,13 @@ def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidge
 
 
 def fix_axes(w: pg.PlotWidget) -> pg.PlotWidget:
-    """Fixed axis sizes. Left to themselves, axes resize to their tick labels; in a view with
-    a locked aspect ratio that changes the range, hence the labels, hence the size again — a
-    layout loop that can keep the GUI thread repainting forever."""
+    """Fixed axis sizes and labels. Left to themselves, axes resize to their tick labels; in a
+    view with a locked aspect ratio that changes the range, hence the labels, hence the size
+    again — a layout loop that can keep the GUI thread repainting forever."""
+    for name in ("left", "bottom"):
+        # the units are chosen (mm, N, s, °): a prefix that follows the range would change
+        # the label, hence the layout, from inside a paint
+        w.getAxis(name).enableAutoSIPrefix(False)
     w.getAxis("left").setWidth(56)
     w.getAxis("bottom").setHeight(40)
     return w

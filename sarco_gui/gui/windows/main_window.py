@@ -202,8 +202,7 @@ class MainWindow(QMainWindow):
                                 (sc.force_soft_limit_n, "#ef6c00", Qt.PenStyle.DotLine),
                                 (sc.force_hard_limit_n, "#c62828", Qt.PenStyle.SolidLine)):
             self.f_plot.addItem(pg.InfiniteLine(y, angle=0, pen=pg.mkPen(color, style=style)))
-        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), antialias=False,
-                                        connect="finite")
+        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), antialias=False)
         self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
         self.a_plot.addLegend(offset=(5, 5))
         self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ",
@@ -469,7 +468,10 @@ class MainWindow(QMainWindow):
         if self._dirty and len(self.tele):
             d = self.tele.view()
             t = d[:, 0]
-            self.f_curve.setData(t, d[:, 4])
+            # readings before the calibration are NaN; pyqtgraph must never see only NaNs (its
+            # auto-range then re-ranges on every paint and the GUI thread repaints forever)
+            ok = np.isfinite(d[:, 4])
+            self.f_curve.setData(t[ok], d[ok, 4])
             self.th_curve.setData(t, d[:, 2])
             self.psi_curve.setData(t, d[:, 3])
             self.r_curve.setData(t, d[:, 1])

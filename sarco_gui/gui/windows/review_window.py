@@ -270,9 +270,10 @@ class ReviewWindow(QMainWindow):
             t = tel["t_s"]
             force = np.array(tel["force_n"], dtype=float)
             cal = ((self.data.meta.get("calibration") or {}).get("force") or {}).get("t_s")
+            shown = np.isfinite(force)
             if isinstance(cal, int | float):  # before it, the reading held the probe's weight
-                force[t < cal] = np.nan
-            self.f_plot.plot(t, force, pen=pg.mkPen("k", width=1), connect="finite")
+                shown &= t >= cal
+            self.f_plot.plot(t[shown], force[shown], pen=pg.mkPen("k", width=1))
             self.f_plot.plot(t, tel["force_setpoint_n"],
                              pen=pg.mkPen("#2e7d32", style=Qt.PenStyle.DashLine))
             self.a_plot.addLegend(offset=(5, 5))
