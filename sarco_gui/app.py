@@ -108,8 +108,7 @@ def for_display(rec):
     return dataclasses.replace(rec, points_mm=np.ascontiguousarray(pts[valid]))
 
 
-def _scan_child(conn, config, sessions_dir: Path, folder: Path, speed, subject: str,
-                operator: str) -> None:
+def _scan_child(conn, config, folder: Path, speed, subject: str, operator: str) -> None:
     """The scan process: devices, engine and session writer, far from the window's GIL.
 
     Records go to the window in batches from a sender thread, so the control loop never waits
@@ -240,8 +239,8 @@ class ScanLauncher:
         self.folder = new_session_dir(self.sessions_dir, self.subject)
         self._conn, child = ctx.Pipe(duplex=True)
         self._proc = ctx.Process(target=_scan_child, name="sarco-scan",
-                                 args=(child, self.config, self.sessions_dir, self.folder,
-                                       self.speed, self.subject, self.operator))
+                                 args=(child, self.config, self.folder, self.speed,
+                                       self.subject, self.operator))
         self._proc.start()
         child.close()
         self._thread.start()

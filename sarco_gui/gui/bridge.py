@@ -22,7 +22,6 @@ __all__ = ["EngineBridge"]
 
 class EngineBridge(QObject):
     record = Signal(object)  # emitted in the GUI thread
-    drained = Signal()  # after each batch: a good moment to redraw
 
     def __init__(self, parent: QObject | None = None, interval_ms: int = 20,
                  budget_s: float = 0.025) -> None:
@@ -36,9 +35,6 @@ class EngineBridge(QObject):
     def __call__(self, rec: R.Record) -> None:  # called in the engine's thread
         self._q.append(rec)
 
-    def pending(self) -> int:
-        return len(self._q)
-
     def drain(self) -> int:
         """Deliver queued records (GUI thread) until the queue is empty or the time budget is
         spent, so a backlog is worked off over several ticks without freezing the window."""
@@ -49,8 +45,6 @@ class EngineBridge(QObject):
             n += 1
             if time.perf_counter() > t_end:
                 break
-        if n:
-            self.drained.emit()
         return n
 
     def connect_to(self, slot) -> None:

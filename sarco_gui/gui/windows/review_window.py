@@ -312,7 +312,6 @@ class ReviewWindow(QMainWindow):
         except Exception as exc:  # noqa: BLE001 - a damaged frame file must not close the window
             self.statusBar().showMessage(f"frame {fr['file'][i]}: cannot read ({exc})")
             img = None
-        self._spacing = self.data.spacing_mm or (1.0, 1.0)
         if img is not None:
             dz, dl = self._spacing
             h, w = img.shape[:2]
