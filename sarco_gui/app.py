@@ -225,7 +225,8 @@ class ScanLauncher:
         self.folder: Path | None = None
         self.error: str | None = None
         self.state = "Idle"
-        self.dropped = 0
+        self.dropped = 0  # display records the child skipped under a backlog (known at the end)
+        self.dropped_reported = False
         self._conn = None
         self._proc = None
         self._thread = threading.Thread(target=self._read, name="scan", daemon=True)

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pyqtgraph as pg
 
-__all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "fix_axes", "probe_outline", "time_plot"]
+__all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "fix_axes", "frame_rect", "probe_outline",
+           "scan_plane_view", "time_plot", "ultrasound_view"]
 
 ARC_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
 PROBE_HALF_WIDTH_MM = 19.0  # the 38 mm linear array
@@ -20,8 +21,44 @@ def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidge
     w.setLabel("bottom", "time", units="s")
     w.showGrid(x=True, y=True, alpha=0.3)
     w.setMinimumHeight(120)
+    w.getPlotItem().setDownsampling(auto=True, mode="peak")  # minutes of 100 Hz samples
     fix_axes(w)
     return w
+
+
+def scan_plane_view(title: str = "Scan plane (robot frame)") -> pg.PlotWidget:
+    """The robot's scan plane in mm, to scale, with a legend (points, fit, arcs, probe)."""
+    w = pg.PlotWidget(title=title)
+    w.setAspectLocked(True)
+    fix_axes(w)
+    w.setLabel("bottom", "x", units="mm")
+    w.setLabel("left", "y", units="mm")
+    w.showGrid(x=True, y=True, alpha=0.3)
+    w.addLegend(offset=(5, 5))
+    return w
+
+
+def ultrasound_view(title: str, view_box: pg.ViewBox | None = None
+                    ) -> tuple[pg.PlotWidget, pg.ImageItem]:
+    """A frame shown to scale in mm: lateral across, depth down from the probe face."""
+    w = pg.PlotWidget(viewBox=view_box, title=title)
+    w.setLabel("bottom", "lateral", units="mm")
+    w.setLabel("left", "depth", units="mm")
+    w.invertY(True)
+    w.setAspectLocked(True)
+    fix_axes(w)
+    image = pg.ImageItem(axisOrder="row-major")
+    w.addItem(image)
+    return w, image
+
+
+def frame_rect(shape: tuple[int, int], spacing_mm: tuple[float, float]
+               ) -> tuple[float, float, float, float]:
+    """(x, y, width, height) in mm of an (H, W) frame with (axial, lateral) pixel spacing,
+    centred laterally on the probe axis."""
+    h, w = shape[:2]
+    dz, dl = spacing_mm
+    return (-w * dl / 2, 0.0, w * dl, h * dz)
 
 
 def fix_axes(w: pg.PlotWidget) -> pg.PlotWidget:

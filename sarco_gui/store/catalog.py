@@ -327,6 +327,15 @@ class SessionData:
             return None
         return _read_truth(path)
 
+    def scan_plane_points(self) -> np.ndarray | None:
+        """``clouds/scan_plane_xy.npy``, the (N, 2) mm points the arcs were fitted to; None if
+        the session did not keep them or the file cannot be read."""
+        try:
+            pts = np.load(self.folder / "clouds" / "scan_plane_xy.npy", allow_pickle=False)
+        except (OSError, ValueError):
+            return None
+        return pts if pts.ndim == 2 and pts.shape[1] == 2 else None
+
     def merged_cloud(self) -> np.ndarray | None:
         """``clouds/merged_robot.ply`` as (N, 3) mm in robot coordinates; None if absent."""
         if self._cloud is None:

@@ -6,37 +6,11 @@ not is named in ``problems``.
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 
-import numpy as np
-
-from sarco_gui.errors import SessionFormatError
+from sarco_gui.store.catalog import open_session
 
 __all__ = ["format_summary", "summarize"]
-
-
-def _read_csv(path: Path, problems: list[str]) -> list[dict]:
-    if not path.exists():
-        problems.append(f"{path.name} is missing")
-        return []
-    rows = []
-    with open(path, newline="", encoding="utf-8", errors="replace") as f:
-        reader = csv.DictReader(f)
-        for i, row in enumerate(reader, 2):
-            if None in row or any(v is None or v == "" for v in row.values()):
-                problems.append(f"{path.name} line {i} is incomplete (the run was cut off?)")
-                break
-            rows.append(row)
-    return rows
-
-
-def _col(rows: list[dict], name: str) -> np.ndarray:
-    try:
-        return np.array([float(r[name]) for r in rows])
-    except (KeyError, ValueError):
-        return np.array([])
 
 
 def _span(transitions: list[dict], start: str, end: str) -> float | None:
@@ -46,42 +20,24 @@ def _span(transitions: list[dict], start: str, end: str) -> float | None:
 
 
 def summarize(folder: str | Path) -> dict:
-    """The summary of ``sarco session summary DIR --json``.
+    """The summary of ``sarco session summary DIR --json``, from :func:`open_session`'s reading
+    of the folder (so the CLI and the review window agree on what a damaged session holds).
 
     Raises
     ------
     SessionFormatError
-        The folder holds neither a session.json nor a telemetry.csv.
+        The folder does not exist or holds none of a session's files.
     """
-    d = Path(folder)
-    if not d.is_dir():
-        raise SessionFormatError(f"{d}: not a folder")
-    problems: list[str] = []
-    meta: dict = {}
-    if (d / "session.json").exists():
-        try:
-            meta = json.loads((d / "session.json").read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            problems.append(f"session.json is damaged ({exc})")
-    elif not (d / "telemetry.csv").exists():
-        raise SessionFormatError(f"{d}: not a session folder (no session.json or telemetry.csv)")
-    else:
-        problems.append("session.json is missing")
-    tele = _read_csv(d / "telemetry.csv", problems)
-    frames = _read_csv(d / "frames.csv", problems)
-    state = meta.get("state", "unknown")
+    s = open_session(folder)
+    meta, tele, frames = s.meta, s.telemetry, s.frames
+    state = str(meta.get("state", "unknown"))
     if state == "running":
-        state, problems = "interrupted", problems + ["the run ended without closing the session"]
-    sweep = [r for r in tele if r.get("state") == "Sweep"]
-    force = _col(sweep, "force_n")
-    t = _col(tele, "t_s")
-    theta = _col(frames, "theta_deg")
-    fit = meta.get("fit") or {}
+        state = "interrupted"
+    force = tele["force_n"][tele["state"] == "Sweep"]
+    t, theta = tele["t_s"], frames["theta_deg"]
+    fit = s.fit or {}
     trans = meta.get("transitions", [])
-    clouds = sorted((d / "clouds").glob("theta_*.ply")) if (d / "clouds").is_dir() else []
-    missing = [r["file"] for r in frames if not (d / r["file"]).exists()]
-    if missing:
-        problems.append(f"{len(missing)} frame files listed in frames.csv are missing")
+    clouds = sorted((s.folder / "clouds").glob("theta_*.ply"))
     return {
         "state": state,
         "reason": meta.get("reason", ""),
@@ -93,13 +49,13 @@ def summarize(folder: str | Path) -> dict:
                   "sd_n": float(force.std()) if force.size else None,
                   "max_n": float(force.max()) if force.size else None},
         "theta_range_deg": [float(theta.min()), float(theta.max())] if theta.size else None,
-        "n_frames": len(frames),
+        "n_frames": s.n_frames,
         "device_time_s": float(t[-1] - t[0]) if t.size else None,
         "capture_fit_device_time_s": _span(trans, "Capture", "Plan"),
         "sweep_device_time_s": _span(trans, "Sweep", "Retract"),
         "faults": meta.get("faults", []),
         "warnings": len(meta.get("warnings", [])),
-        "problems": problems,
+        "problems": list(s.problems),
     }
 
 

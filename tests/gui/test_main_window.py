@@ -48,3 +48,20 @@ def test_gui_bad_config_is_reported(tmp_path):
                        env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
     assert r.returncode == 2
     assert "n_arcs must be ≥ 1" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_skipped_live_updates_are_reported_once_the_scan_process_ends(qtbot, tmp_path):
+    from sarco_gui.app import ScanLauncher
+
+    win = MainWindow(Config(), parse_gui_args(["--sessions-dir", str(tmp_path)]))
+    qtbot.addWidget(win)
+    la = ScanLauncher(Config(), tmp_path)  # never started: not running
+    win.launcher = la
+    la.dropped = 1234
+    win.statusBar().showMessage("Session done — saved in X")
+    win.redraw_all()
+    assert win.statusBar().currentMessage() == (
+        "Session done — saved in X · the live view skipped 1234 updates to keep up (the "
+        "session has every record)")
+    win.redraw_all()  # said once
+    assert win.statusBar().currentMessage().count("skipped") == 1

@@ -40,9 +40,11 @@ from sarco_gui.gui.drawing import (
     ARC_COLOURS,
     arc_xy,
     circle_xy,
-    fix_axes,
+    frame_rect,
     probe_outline,
+    scan_plane_view,
     time_plot,
+    ultrasound_view,
 )
 from sarco_gui.gui.ring import RingBuffer
 from sarco_gui.gui.views.cloud3d import CloudView3D
@@ -172,13 +174,7 @@ class MainWindow(QMainWindow):
         lv.addWidget(self.review_btn)
         left.setMaximumWidth(330)
 
-        self.arc_view = pg.PlotWidget(title="Scan plane (robot frame)")
-        self.arc_view.setAspectLocked(True)
-        fix_axes(self.arc_view)
-        self.arc_view.setLabel("bottom", "x", units="mm")
-        self.arc_view.setLabel("left", "y", units="mm")
-        self.arc_view.showGrid(x=True, y=True, alpha=0.3)
-        self.arc_view.addLegend(offset=(5, 5))
+        self.arc_view = scan_plane_view()
         # a fixed range (the workspace, then the fitted circle): a moving probe must not make
         # the view re-range, re-lay out its axes and repaint everything 30 times a second
         self.arc_view.disableAutoRange()
@@ -213,17 +209,9 @@ class MainWindow(QMainWindow):
         self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1),
                                         antialias=False)
         for p in (self.f_plot, self.a_plot, self.r_plot):
-            p.getPlotItem().setDownsampling(auto=True, mode="peak")
-            p.getPlotItem().setClipToView(True)
+            p.getPlotItem().setClipToView(True)  # only the visible samples are drawn
 
-        self.us_view = pg.PlotWidget(title="Ultrasound")
-        self.us_view.setLabel("bottom", "lateral", units="mm")
-        self.us_view.setLabel("left", "depth", units="mm")
-        self.us_view.invertY(True)
-        self.us_view.setAspectLocked(True)
-        fix_axes(self.us_view)
-        self.us_image = pg.ImageItem(axisOrder="row-major")
-        self.us_view.addItem(self.us_image)
+        self.us_view, self.us_image = ultrasound_view("Ultrasound")
 
         self.cloud_view = CloudView3D(self.config.capture.angles_deg, max_points=LIVE_3D_POINTS)
         self.cloud_view.setMinimumHeight(220)
@@ -460,6 +448,18 @@ class MainWindow(QMainWindow):
         else:
             self._redraw_views()
 
+    def _report_dropped(self) -> None:
+        """Once a scan process has ended: say if the live panels skipped updates (the session
+        on disk has every record; only the display was thinned under a backlog)."""
+        la = self.launcher
+        if la is None or la.dropped_reported or la.running():
+            return
+        la.dropped_reported = True
+        if la.dropped:
+            self.statusBar().showMessage(
+                self.statusBar().currentMessage() + f" · the live view skipped {la.dropped} "
+                "updates to keep up (the session has every record)")
+
     def redraw_all(self) -> None:
         self._redraw_plots()
         self._redraw_views()
@@ -480,6 +480,7 @@ class MainWindow(QMainWindow):
 
     def _redraw_views(self) -> None:
         self._show_progress()
+        self._report_dropped()
         if self._pose is not None:
             r, th, psi = self._pose
             self.probe_item.setData(*probe_outline(r, th, psi))
@@ -488,15 +489,13 @@ class MainWindow(QMainWindow):
         f = self._frame
         if f is not None:
             self.us_image.setImage(f.image, autoLevels=False, levels=(0, 255))
-            dz, dl = f.spacing_mm
-            h, w = f.image.shape
-            geometry = (h, w, dz, dl)
+            geometry = frame_rect(f.image.shape, f.spacing_mm)
             if geometry != self._us_geometry:  # frame the image once, not on every frame
                 self._us_geometry = geometry
-                self.us_image.setRect(-w * dl / 2, 0, w * dl, h * dz)
+                x, y, w, h = geometry
+                self.us_image.setRect(x, y, w, h)
                 self.us_view.disableAutoRange()
-                self.us_view.setRange(xRange=(-w * dl / 2, w * dl / 2), yRange=(0, h * dz),
-                                      padding=0.02)
+                self.us_view.setRange(xRange=(x, x + w), yRange=(y, y + h), padding=0.02)
             self.us_view.setTitle(f"θ {f.theta_deg:.1f}° · Fr {f.force_n:.2f} N")
             self._frame = None
 

@@ -41,23 +41,16 @@ from sarco_gui.gui.drawing import (
     ARC_COLOURS,
     arc_xy,
     circle_xy,
-    fix_axes,
+    frame_rect,
     probe_outline,
+    scan_plane_view,
     time_plot,
+    ultrasound_view,
 )
 from sarco_gui.store.catalog import SessionData, open_session
 from sarco_gui.store.measurements import SITES, Measurement, MeasurementBook
 
 __all__ = ["MeasureViewBox", "ReviewWindow"]
-
-
-def _scan_plane_points(folder: Path) -> np.ndarray | None:
-    """The points the arcs were fitted to, if the session kept them."""
-    try:
-        pts = np.load(folder / "clouds" / "scan_plane_xy.npy", allow_pickle=False)
-    except (OSError, ValueError):
-        return None
-    return pts if pts.ndim == 2 and pts.shape[1] == 2 else None
 
 
 class MeasureViewBox(pg.ViewBox):
@@ -144,14 +137,7 @@ class ReviewWindow(QMainWindow):
         head.setTextFormat(Qt.TextFormat.RichText)
 
         self.vb = MeasureViewBox()
-        self.us_view = pg.PlotWidget(viewBox=self.vb, title="Ultrasound frame")
-        self.us_view.setLabel("bottom", "lateral", units="mm")
-        self.us_view.setLabel("left", "depth", units="mm")
-        self.us_view.invertY(True)
-        self.us_view.setAspectLocked(True)
-        fix_axes(self.us_view)
-        self.us_image = pg.ImageItem(axisOrder="row-major")
-        self.us_view.addItem(self.us_image)
+        self.us_view, self.us_image = ultrasound_view("Ultrasound frame", self.vb)
         self.pending_item = pg.ScatterPlotItem(size=9, pen=pg.mkPen("y", width=2), brush=None)
         self.us_view.addItem(self.pending_item)
         self.vb.picked.connect(self._picked)
@@ -173,13 +159,7 @@ class ReviewWindow(QMainWindow):
         lv.addLayout(nav)
         lv.addWidget(self.frame_label)
 
-        self.arc_view = pg.PlotWidget(title="Scan plane (robot frame)")
-        self.arc_view.setAspectLocked(True)
-        fix_axes(self.arc_view)
-        self.arc_view.setLabel("bottom", "x", units="mm")
-        self.arc_view.setLabel("left", "y", units="mm")
-        self.arc_view.showGrid(x=True, y=True, alpha=0.3)
-        self.arc_view.addLegend(offset=(5, 5))
+        self.arc_view = scan_plane_view()
         self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
         self.f_plot = time_plot("Radial force Fr", "force", "N")
         self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
@@ -189,7 +169,6 @@ class ReviewWindow(QMainWindow):
             line = pg.InfiniteLine(0, angle=90, pen=pg.mkPen("#c62828", width=2))
             p.addItem(line)
             self.cursors.append(line)
-            p.getPlotItem().setDownsampling(auto=True, mode="peak")
         self.a_plot.setXLink(self.f_plot)
         self.r_plot.setXLink(self.f_plot)
         plots = QWidget()
@@ -282,7 +261,7 @@ class ReviewWindow(QMainWindow):
             self.r_plot.plot(t, tel["r_mm"], pen=pg.mkPen("#00838f", width=1))
             for p in (self.f_plot, self.a_plot, self.r_plot):
                 p.getPlotItem().setXRange(float(t[0]), float(t[-1]), padding=0.02)
-        pts = _scan_plane_points(self.data.folder)
+        pts = self.data.scan_plane_points()
         if pts is not None and len(pts):
             step = max(1, len(pts) // 4000)
             self.arc_view.plot(pts[::step, 0], pts[::step, 1], pen=None, symbol="o",
@@ -313,11 +292,9 @@ class ReviewWindow(QMainWindow):
             self.statusBar().showMessage(f"frame {fr['file'][i]}: cannot read ({exc})")
             img = None
         if img is not None:
-            dz, dl = self._spacing
-            h, w = img.shape[:2]
-            self._shape = (h, w)
+            self._shape = img.shape[:2]
             self.us_image.setImage(img, autoLevels=False, levels=(0, 255))
-            self.us_image.setRect(-w * dl / 2, 0, w * dl, h * dz)
+            self.us_image.setRect(*frame_rect(img.shape, self._spacing))
         t, th, psi = fr["t_s"][i], fr["theta_deg"][i], fr["psi_deg"][i]
         r, f = fr["r_mm"][i], fr["force_n"][i]
         self.us_view.setTitle(f"Frame {int(fr['index'][i])} — θ {th:.1f}°, ψ {psi:.1f}°, "
