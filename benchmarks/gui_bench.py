@@ -207,7 +207,7 @@ def _instrument(win, log: list) -> None:
     """Time the GUI's own work: the redraw timer, the bridge's drain and, inside the drain,
     each record slot by record type."""
     win._timer.timeout.disconnect()
-    win._timer.timeout.connect(_Timed("redraw (30 Hz timer)", win.redraw, log))
+    win._timer.timeout.connect(_Timed("redraw (40 Hz timer)", win.redraw, log))
     win.bridge._timer.timeout.disconnect()
     win.bridge._timer.timeout.connect(_Timed("bridge drain (all slots)", win.bridge.drain, log))
     win.bridge.record.disconnect()

@@ -44,6 +44,10 @@ def move_to_scan_plane(devs: DeviceSet, cfg: Config, progress: Progress = _noop)
     progress("moving to the scan plane", 1.0)
 
 
+THETA_TOLERANCE_DEG = 0.5  # a capture is taken only this close to its angle
+MOVE_ATTEMPTS = 5
+
+
 def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop,
                    wait: Callable[[], None] | None = None) -> list[Capture]:
     """Move the eye-in-hand camera through the capture angles and take a cloud at each.
@@ -57,9 +61,15 @@ def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop,
     caps = []
     for i, theta in enumerate(angles):
         progress(f"capturing at θ = {theta:g}°", i / len(angles))
-        devs.motion.move(theta=theta)
-        wait()
-        st = devs.motion.status
+        for _ in range(MOVE_ATTEMPTS):  # a pause stops the axes: a cut-short move is redone
+            devs.motion.move(theta=theta)
+            wait()
+            st = devs.motion.status
+            if abs(st.theta_deg - theta) <= THETA_TOLERANCE_DEG:
+                break
+        else:
+            raise DeviceError(f"capture: the arc axis stopped at θ = {st.theta_deg:.2f}°, not "
+                              f"at {theta:g}° ({MOVE_ATTEMPTS} tries)")
         try:
             frame = devs.camera.capture()
         except DeviceError as exc:  # one dropped frame is not a reason to stop: retry once

@@ -60,7 +60,7 @@ class ScanEngine:
         self._abort = threading.Event()
         self._estop = threading.Event()
         self.estop_lock = threading.Lock()
-        self._paused_from: State | None = None
+        self.pauses = 0  # pauses so far: a step a pause interrupted starts again
         self._thread: threading.Thread | None = None
         self.sweeper = Sweeper(self)
 
@@ -135,13 +135,16 @@ class ScanEngine:
             self.enter_pause("paused by the operator")
 
     def enter_pause(self, reason: str) -> None:
-        """Lift off, wait for resume (or abort); on resume go back through Approach/Capture."""
+        """Lift off, wait for resume (or abort); on resume go back through Approach/Capture.
+
+        The lift-off stops the axes, so the step that was interrupted (a capture move, the
+        approach) sees ``pauses`` change and does its move again."""
         here = self.state
         if here not in (State.CAPTURE, State.APPROACH, State.SWEEP):
             self.emit(R.WarningRecord(self.now(), f"cannot pause in {here.value}; continuing"))
             return
-        self.sweeper.lift_off()
-        self._paused_from = here
+        self.sweeper.lift_off()  # stops every axis: whatever move was under way is cut short
+        self.pauses += 1
         self._to(State.PAUSED, reason)
         if self.cfg.scan.headless_pause_aborts and not self.interactive:
             raise ScanStopped("aborted", "pause", f"{reason}; no operator to resume the scan")

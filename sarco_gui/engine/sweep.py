@@ -138,24 +138,39 @@ class Sweeper:
 
     # --- approach ----------------------------------------------------------------------------
     def approach(self, theta0: float) -> None:
-        """Stand off, then move in until contact, then settle the force at the set point."""
+        """Stand off, then move in until contact, then settle the force at the set point. A
+        pause on the way (it lifts off and stops the axes) starts the approach again."""
+        while not self._approach_once(theta0, self.e.pauses):
+            pass
+
+    def _approach_once(self, theta0: float, pauses: int) -> bool:
+        """One try; False when a pause (the engine's count is no longer ``pauses``) cut it
+        short."""
         e, sc, m = self.e, self.e.cfg.scan, self.e.devs.motion
         from sarco_gui.engine.engine import ScanStopped  # noqa: PLC0415
+
+        def paused() -> bool:
+            return e.pauses != pauses
 
         r0, psi0, _, _ = e.path.at(theta0)
         m.move(theta=theta0, psi=psi0, r=min(r0 + sc.approach_standoff_mm, R_RETRACTED_MM))
         self.wait_motion(30, "approaching the skin", 0.22)
+        if paused():  # the move to the stand-off was cut short
+            return False
         self.controller.reset()
         e.progress("making contact", 0.23)
         while self.force_n < sc.contact_threshold_n:
             m.velocity(r=-sc.approach_speed_mm_s)
             self.period(in_contact=True)
+            if paused():
+                return False
             if m.status.r_mm < r0 - sc.max_path_deviation_mm:
                 m.velocity(r=0.0)
                 raise ScanStopped("fault", "no-contact",
                                   f"no skin contact {sc.max_path_deviation_mm:g} mm past the "
                                   "fitted surface: the subject may have moved")
         self.settle(timeout_s=10.0)
+        return not paused()  # lifted off while settling: make contact again
 
     def settle(self, timeout_s: float, ff_mm_s: float = 0.0) -> bool:
         """Force loop on r alone until within tolerance for settle_time_s (or timeout)."""

@@ -8,7 +8,7 @@ import numpy as np
 import pyqtgraph as pg
 
 __all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "fix_axes", "frame_rect", "probe_outline",
-           "scan_plane_view", "time_plot", "ultrasound_view"]
+           "scan_plane_view", "set_time_span", "time_plot", "ultrasound_view"]
 
 ARC_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
 PROBE_HALF_WIDTH_MM = 19.0  # the 38 mm linear array
@@ -16,14 +16,28 @@ PROBE_LENGTH_MM = 30.0  # drawn length of the probe body along its axis
 
 
 def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidget:
+    """A plot against time in s, down-sampled for display, whose time span is set by the
+    caller (:func:`set_time_span`) and never follows the data by itself: pyqtgraph's auto-range
+    on x with automatic down-sampling can ping-pong for ever (the down-sampled curve's ends
+    depend on the range, the range on the curve's ends) and the GUI thread then repaints
+    without end. The value axis still auto-ranges."""
     w = pg.PlotWidget(title=title)
     w.setLabel("left", ylabel, units=units)
     w.setLabel("bottom", "time", units="s")
     w.showGrid(x=True, y=True, alpha=0.3)
     w.setMinimumHeight(120)
     w.getPlotItem().setDownsampling(auto=True, mode="peak")  # minutes of 100 Hz samples
+    w.getPlotItem().getViewBox().enableAutoRange(x=False, y=True)
     fix_axes(w)
     return w
+
+
+MIN_TIME_SPAN_S = 10.0
+
+
+def set_time_span(w: pg.PlotWidget, t0: float, t1: float) -> None:
+    """Show ``t0 … t1`` (at least :data:`MIN_TIME_SPAN_S` wide) on a :func:`time_plot`."""
+    w.setXRange(float(t0), max(float(t1), float(t0) + MIN_TIME_SPAN_S), padding=0.0)
 
 
 def scan_plane_view(title: str = "Scan plane (robot frame)") -> pg.PlotWidget:
@@ -65,9 +79,10 @@ def fix_axes(w: pg.PlotWidget) -> pg.PlotWidget:
     """Fixed axis sizes and labels. Left to themselves, axes resize to their tick labels; in a
     view with a locked aspect ratio that changes the range, hence the labels, hence the size
     again — a layout loop that can keep the GUI thread repainting forever."""
-    for name in ("left", "bottom"):
+    for name in ("left", "bottom", "right", "top"):
         # the units are chosen (mm, N, s, °): a prefix that follows the range would change
-        # the label, hence the layout, from inside a paint
+        # the label, hence the layout, from inside a paint (the hidden axes too: they follow
+        # the range as well)
         w.getAxis(name).enableAutoSIPrefix(False)
     w.getAxis("left").setWidth(56)
     w.getAxis("bottom").setHeight(40)

@@ -3,7 +3,7 @@ and progress, device status, and the live panels (scan-plane view with the fitte
 probe, r / θ ψ / Fr plots, the live ultrasound frame).
 
 Fed only by engine records through :class:`EngineBridge`; the record slot only appends to ring
-buffers, and a 30 Hz timer redraws.
+buffers, and a 40 Hz timer redraws one group of panels per tick.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from sarco_gui.gui.drawing import (
     frame_rect,
     probe_outline,
     scan_plane_view,
+    set_time_span,
     time_plot,
     ultrasound_view,
 )
@@ -108,8 +109,9 @@ class MainWindow(QMainWindow):
         self._probe_3d_last: tuple[float, float, float, float] | None = None
         self._us_geometry: tuple | None = None
         self._calibrated = False
-        self._phase = False
-        self._pose: tuple[float, float, float] | None = None
+        self._phase = 0
+        self._pose: tuple[float, float, float] | None = None  # for the 2D view, then None
+        self._pose_3d: tuple[float, float, float] | None = None  # for the 3D view, then None
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -117,7 +119,7 @@ class MainWindow(QMainWindow):
         self._menus()
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.redraw)
-        self._timer.start(33)
+        self._timer.start(25)
 
     # --- layout -------------------------------------------------------------------------------
     def _build(self, device: str) -> None:
@@ -210,6 +212,8 @@ class MainWindow(QMainWindow):
                                         antialias=False)
         for p in (self.f_plot, self.a_plot, self.r_plot):
             p.getPlotItem().setClipToView(True)  # only the visible samples are drawn
+        self.a_plot.setXLink(self.f_plot)  # one time axis: the window sets its span
+        self.r_plot.setXLink(self.f_plot)
 
         self.us_view, self.us_image = ultrasound_view("Ultrasound")
 
@@ -357,7 +361,7 @@ class MainWindow(QMainWindow):
             self.state_label.setText(rec.new)
             self.pause_btn.setText("Resume" if rec.new == "Paused" else "Pause")
         elif isinstance(rec, R.ProgressRecord):
-            self._progress = rec  # shown by the 30 Hz redraw: labels repaint the window
+            self._progress = rec  # shown by the redraw timer: labels repaint the window
         elif isinstance(rec, R.CalibrationRecord):
             self._calibrated = True
         elif isinstance(rec, R.CloudRecord):
@@ -440,13 +444,21 @@ class MainWindow(QMainWindow):
                   f"about {math.ceil(rec.remaining_s)} s left in the sweep")
 
     def redraw(self) -> None:
-        """The 30 Hz timer: the telemetry plots on one tick, the views on the next (15 Hz each),
-        so no single repaint has to draw every panel."""
-        self._phase = not self._phase
-        if self._phase:
+        """The 40 Hz timer, one group of panels per tick (each at about 13 Hz): the telemetry
+        plots, then the 2D views, then the 3D view. No single repaint draws them all, so the
+        window never stops answering for the sum of their paints."""
+        self._phase = (self._phase + 1) % 3
+        if self._phase == 0:
             self._redraw_plots()
-        else:
+        elif self._phase == 1:
             self._redraw_views()
+        else:
+            self._redraw_3d()
+
+    def _redraw_3d(self) -> None:
+        if self._pose_3d is not None:
+            self._probe_3d(*self._pose_3d)
+            self._pose_3d = None
 
     def _report_dropped(self) -> None:
         """Once a scan process has ended: say if the live panels skipped updates (the session
@@ -463,6 +475,7 @@ class MainWindow(QMainWindow):
     def redraw_all(self) -> None:
         self._redraw_plots()
         self._redraw_views()
+        self._redraw_3d()
 
     def _redraw_plots(self) -> None:
         if self._dirty and len(self.tele):
@@ -475,7 +488,8 @@ class MainWindow(QMainWindow):
             self.th_curve.setData(t, d[:, 2])
             self.psi_curve.setData(t, d[:, 3])
             self.r_curve.setData(t, d[:, 1])
-            self._pose = tuple(d[-1, 1:4])
+            set_time_span(self.f_plot, t[0], t[-1])
+            self._pose = self._pose_3d = tuple(d[-1, 1:4])
             self._dirty = False
 
     def _redraw_views(self) -> None:
@@ -484,7 +498,6 @@ class MainWindow(QMainWindow):
         if self._pose is not None:
             r, th, psi = self._pose
             self.probe_item.setData(*probe_outline(r, th, psi))
-            self._probe_3d(r, th, psi)
             self._pose = None
         f = self._frame
         if f is not None:

@@ -44,6 +44,7 @@ from sarco_gui.gui.drawing import (
     frame_rect,
     probe_outline,
     scan_plane_view,
+    set_time_span,
     time_plot,
     ultrasound_view,
 )
@@ -259,8 +260,7 @@ class ReviewWindow(QMainWindow):
             self.a_plot.plot(t, tel["theta_deg"], pen=pg.mkPen("b", width=1), name="θ")
             self.a_plot.plot(t, tel["psi_deg"], pen=pg.mkPen("m", width=1), name="ψ")
             self.r_plot.plot(t, tel["r_mm"], pen=pg.mkPen("#00838f", width=1))
-            for p in (self.f_plot, self.a_plot, self.r_plot):
-                p.getPlotItem().setXRange(float(t[0]), float(t[-1]), padding=0.02)
+            set_time_span(self.f_plot, t[0], t[-1])  # the others are linked to it
         pts = self.data.scan_plane_points()
         if pts is not None and len(pts):
             step = max(1, len(pts) // 4000)

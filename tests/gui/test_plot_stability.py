@@ -1,0 +1,82 @@
+"""The live telemetry plots must settle after every redraw. pyqtgraph's auto-range on the time
+axis with automatic down-sampling can ping-pong for ever (the down-sampled curve's ends depend
+on the range, the range on the curve's ends): the GUI thread then repaints without end and the
+window freezes. That froze the scan-window tests in CI (seen with py-spy: one paint after
+another, no timer ever running); the plots' time span is now set by the window."""
+
+import time
+
+import numpy as np
+import pytest
+
+from sarco_gui.app import parse_gui_args
+from sarco_gui.config import Config
+from sarco_gui.engine import records as R
+from sarco_gui.gui.drawing import set_time_span, time_plot
+from sarco_gui.gui.windows.main_window import MainWindow
+
+T = np.arange(0, 300, 0.01)
+Y = 2.5 + 0.05 * np.random.default_rng(1).standard_normal(len(T))
+LENGTHS = range(500, 20_000, 37)
+
+
+def _restless_lengths(qtbot, follow_data: bool) -> list[tuple[int, int, int]]:
+    """(width, length) of data after whose drawing the plot's range still moves on its own."""
+    return [r for width in (420, 560) for r in _restless(qtbot, follow_data, width)]
+
+
+def _restless(qtbot, follow_data: bool, width: int) -> list[tuple[int, int, int]]:
+    w = time_plot("Radial force Fr", "force [N]")
+    w.getPlotItem().setClipToView(True)
+    qtbot.addWidget(w)
+    curve = w.plot([], [], pen="k", antialias=False)
+    vb = w.getPlotItem().getViewBox()
+    w.resize(width, 200)
+    w.show()
+    qtbot.waitExposed(w)
+    changes = [0]
+    vb.sigRangeChanged.connect(lambda *_: changes.__setitem__(0, changes[0] + 1))
+    restless = []
+    for n in LENGTHS:
+        curve.setData(T[:n], Y[:n])
+        if follow_data:
+            vb.enableAutoRange(x=True)  # what the window did before
+        else:
+            set_time_span(w, T[0], T[n - 1])
+        qtbot.wait(1)  # the repaint and the range change it may bring
+        changes[0] = 0
+        t_end = time.monotonic() + 0.03
+        while time.monotonic() < t_end:
+            qtbot.wait(1)
+        if changes[0] > 2:  # nothing was changed since: the range must stay put
+            restless.append((width, n, changes[0]))
+    return restless
+
+
+def test_time_plots_settle_after_every_redraw(qtbot):
+    assert _restless_lengths(qtbot, follow_data=False) == []
+
+
+def test_the_detector_sees_the_loop_of_a_time_axis_that_follows_the_data(qtbot):
+    """The same plot with the time axis auto-ranged loops for some lengths (pyqtgraph 0.14):
+    proof that the test above would see the loop if it came back."""
+    import pyqtgraph as pg
+
+    restless = _restless_lengths(qtbot, follow_data=True)
+    if not restless and pg.__version__ != "0.14.0":
+        pytest.skip(f"pyqtgraph {pg.__version__} may have fixed the loop")
+    assert restless, "expected the auto-ranged time axis to loop for some length"
+
+
+def test_the_scanning_window_sets_its_time_span(qtbot, tmp_path):
+    win = MainWindow(Config(), parse_gui_args(["--sessions-dir", str(tmp_path)]))
+    qtbot.addWidget(win)
+    win.on_record(R.CalibrationRecord(0.0, (0.0, 0.0, 0.0), 0.1))
+    for k in range(3000):
+        win.on_record(R.TelemetryRecord(5 + k * 0.01, "Sweep", 150.0, 30.0, -40 + k * 0.01,
+                                        2.0, 2.5, 2.5))
+    win.redraw_all()
+    for p in (win.f_plot, win.a_plot, win.r_plot):
+        vb = p.getPlotItem().getViewBox()
+        assert not vb.autoRangeEnabled()[0]
+        assert vb.viewRange()[0] == pytest.approx([5.0, 34.99])
