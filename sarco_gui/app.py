@@ -85,6 +85,7 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
 
 # Records the display may skip when the window falls behind (the session has them all).
 _DROPPABLE = ("TelemetryRecord", "FrameRecord", "ProgressRecord")
+_PAUSABLE = ("Capture", "Approach", "Sweep")  # states in which the window watchdog pauses
 _BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
 DISPLAY_CLOUD_POINTS = 8_000  # the window shows at most this many points of each cloud
 
@@ -117,6 +118,7 @@ def _scan_child(conn, config, folder: Path, speed, subject: str, operator: str) 
     """
     import collections  # noqa: PLC0415
     import threading  # noqa: PLC0415
+    import time  # noqa: PLC0415
 
     from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
     from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
@@ -169,6 +171,8 @@ def _scan_child(conn, config, folder: Path, speed, subject: str, operator: str) 
         engine.subscribe(writer)
         engine.subscribe(to_window)
 
+        heard = [None]  # when the window last said it was alive (None: it never did)
+
         def command_loop() -> None:
             while True:
                 try:
@@ -176,12 +180,32 @@ def _scan_child(conn, config, folder: Path, speed, subject: str, operator: str) 
                 except (EOFError, OSError):
                     engine.abort()  # the window closed or crashed: retract and close
                     return
-                if cmd == "emergency-stop":
+                if cmd == "alive":
+                    heard[0] = time.monotonic()
+                elif cmd == "emergency-stop":
                     engine.emergency_stop()
                 elif cmd in ("pause", "resume", "abort"):
                     getattr(engine, cmd)()
 
+        def window_watchdog() -> None:
+            """A window that stops answering cannot take an emergency stop from its button:
+            lift the probe off (pause) while it is silent in contact; the operator resumes."""
+            limit = config.scan.window_timeout_s
+            tripped = False
+            while not done.wait(0.1):
+                if heard[0] is None:
+                    continue
+                silent = time.monotonic() - heard[0]
+                if silent < limit:
+                    tripped = False
+                elif not tripped and engine.state.value in _PAUSABLE:
+                    tripped = True
+                    engine.pause(f"the window did not respond for {silent:.1f} s: probe lifted "
+                                 "off; press Resume when it answers again")
+
         threading.Thread(target=command_loop, name="scan-commands", daemon=True).start()
+        threading.Thread(target=window_watchdog, name="scan-window-watchdog",
+                         daemon=True).start()
         sender.start()
         try:
             engine.run()
@@ -298,6 +322,11 @@ class ScanLauncher:
 
     def pause(self) -> None:
         self._send("pause")
+
+    def heartbeat(self) -> None:
+        """The window is alive (its GUI thread calls this on a timer): the scan process lifts
+        the probe off if these stop coming while the probe is on the skin."""
+        self._send("alive")
 
     def resume(self) -> None:
         self._send("resume")

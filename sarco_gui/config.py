@@ -106,12 +106,14 @@ class ScanConfig:
     subject_jump_n: float = 1.5  # a force step this large within 50 ms: the subject moved
     max_path_deviation_mm: float = 6.0  # r needed by the force loop vs the fitted arc
     headless_pause_aborts: bool = True  # no operator to resume: a pause ends the run
+    window_timeout_s: float = 3.0  # the app's window silent this long in contact → pause
 
     def __post_init__(self) -> None:
         if self.mode not in ("continuous", "stepwise"):
             raise ConfigError(f"scan.mode must be continuous or stepwise, got {self.mode!r}")
         _positive(self, "force_setpoint_n", "force_soft_limit_n", "force_hard_limit_n",
-                  "theta_step_deg", "sweep_speed_deg_s", "control_period_s", "watchdog_s")
+                  "theta_step_deg", "sweep_speed_deg_s", "control_period_s", "watchdog_s",
+                  "window_timeout_s")
         if not self.force_setpoint_n < self.force_soft_limit_n < self.force_hard_limit_n:
             raise ConfigError("scan: need force_setpoint_n < force_soft_limit_n < "
                               "force_hard_limit_n")

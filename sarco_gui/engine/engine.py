@@ -60,6 +60,7 @@ class ScanEngine:
         self._abort = threading.Event()
         self._estop = threading.Event()
         self.estop_lock = threading.Lock()
+        self._pause_reason = "paused by the operator"
         self.pauses = 0  # pauses so far: a step a pause interrupted starts again
         self._thread: threading.Thread | None = None
         self.sweeper = Sweeper(self)
@@ -94,7 +95,8 @@ class ScanEngine:
         self._thread = threading.Thread(target=self.run, name="scan-engine", daemon=True)
         self._thread.start()
 
-    def pause(self) -> None:
+    def pause(self, reason: str = "paused by the operator") -> None:
+        self._pause_reason = reason
         self._pause.set()
 
     def resume(self) -> None:
@@ -132,7 +134,7 @@ class ScanEngine:
             raise ScanStopped("aborted", "abort", "aborted by the operator")
         if self._pause.is_set() and self.state != State.SWEEP:  # the sweep pauses itself, so
             self._pause.clear()                                 # it can resume where it was
-            self.enter_pause("paused by the operator")
+            self.enter_pause(self._pause_reason)
 
     def enter_pause(self, reason: str) -> None:
         """Lift off, wait for resume (or abort); on resume go back through Approach/Capture.

@@ -203,7 +203,7 @@ class Sweeper:
         e, sc = self.e, self.e.cfg.scan
         if e._pause.is_set():
             e._pause.clear()
-            return "paused by the operator"
+            return e._pause_reason
         h = self._history
         if len(h) >= 6 and abs(h[-1][4] - h[-6][4]) > sc.subject_jump_n:
             return (f"the subject moved: force jumped {h[-6][4]:.1f} → {h[-1][4]:.1f} N "

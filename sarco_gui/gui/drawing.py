@@ -6,8 +6,10 @@ import math
 
 import numpy as np
 import pyqtgraph as pg
+from PySide6.QtCore import Qt
 
-__all__ = ["ARC_COLOURS", "arc_xy", "circle_xy", "fix_axes", "frame_rect", "probe_outline",
+__all__ = ["ARC_COLOURS", "FitItems", "arc_xy", "circle_xy", "fix_axes", "frame_rect",
+           "probe_outline",
            "scan_plane_view", "set_time_span", "time_plot", "ultrasound_view"]
 
 ARC_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
@@ -87,6 +89,42 @@ def fix_axes(w: pg.PlotWidget) -> pg.PlotWidget:
     w.getAxis("left").setWidth(56)
     w.getAxis("bottom").setHeight(40)
     return w
+
+
+class FitItems:
+    """The fitted arcs on a scan-plane view: the algebraic circle (dashed), each arc in its
+    colour with its centre marked (+, same colour), and the radius in the legend."""
+
+    def __init__(self, view: pg.PlotWidget, n_arcs: int) -> None:
+        self.view = view
+        self.alg = view.plot([], [], pen=pg.mkPen("b", width=1, style=Qt.PenStyle.DashLine),
+                             name="algebraic circle")
+        self.arcs, self.centres = [], []
+        for i in range(n_arcs):
+            colour = ARC_COLOURS[i % len(ARC_COLOURS)]
+            self.arcs.append(view.plot([], [], pen=pg.mkPen(colour, width=3),
+                                       name=f"arc {i + 1}"))
+            self.centres.append(view.plot([], [], pen=None, symbol="+", symbolSize=12,
+                                          symbolPen=pg.mkPen(colour, width=2),
+                                          symbolBrush=None))
+
+    def remove(self) -> None:
+        for item in (self.alg, *self.arcs, *self.centres):
+            self.view.removeItem(item)
+
+    def show(self, fit: dict | None) -> None:
+        """Draw a fit as stored (``FitRecord.fit`` / ``session.json`` ``fit``); None clears."""
+        alg = (fit or {}).get("algebraic")
+        self.alg.setData(*(circle_xy(alg["cx"], alg["cy"], alg["r"]) if alg else ([], [])))
+        arcs = list((fit or {}).get("arcs", []))
+        legend = self.view.getPlotItem().legend
+        for i, (item, centre) in enumerate(zip(self.arcs, self.centres, strict=True)):
+            arc = arcs[i] if i < len(arcs) else None
+            item.setData(*(arc_xy(arc) if arc else ([], [])))
+            centre.setData(*(([arc["cx"]], [arc["cy"]]) if arc else ([], [])))
+            label = legend.getLabel(item) if legend is not None else None
+            if label is not None:
+                label.setText(f"arc {i + 1}" + (f" (R {arc['r']:.1f} mm)" if arc else ""))
 
 
 def circle_xy(cx: float, cy: float, r: float, n: int = 361) -> tuple[np.ndarray, np.ndarray]:

@@ -68,15 +68,20 @@ def test_the_detector_sees_the_loop_of_a_time_axis_that_follows_the_data(qtbot):
     assert restless, "expected the auto-ranged time axis to loop for some length"
 
 
-def test_the_scanning_window_sets_its_time_span(qtbot, tmp_path):
+def test_the_scanning_window_sets_its_time_span_and_scrolls(qtbot, tmp_path):
+    from sarco_gui.gui.windows.main_window import LIVE_SPAN_S
+
     win = MainWindow(Config(), parse_gui_args(["--sessions-dir", str(tmp_path)]))
     qtbot.addWidget(win)
     win.on_record(R.CalibrationRecord(0.0, (0.0, 0.0, 0.0), 0.1))
-    for k in range(3000):
-        win.on_record(R.TelemetryRecord(5 + k * 0.01, "Sweep", 150.0, 30.0, -40 + k * 0.01,
-                                        2.0, 2.5, 2.5))
-    win.redraw_all()
-    for p in (win.f_plot, win.a_plot, win.r_plot):
-        vb = p.getPlotItem().getViewBox()
-        assert not vb.autoRangeEnabled()[0]
-        assert vb.viewRange()[0] == pytest.approx([5.0, 34.99])
+    k = 0
+    for t_last, span in ((34.99, [5.0, 34.99]), (204.99, [204.99 - LIVE_SPAN_S, 204.99])):
+        while 5 + k * 0.01 <= t_last + 1e-9:
+            win.on_record(R.TelemetryRecord(5 + k * 0.01, "Sweep", 150.0, 30.0, -40 + k * 0.001,
+                                            2.0, 2.5, 2.5))
+            k += 1
+        win.redraw_all()
+        for p in (win.f_plot, win.a_plot, win.r_plot):
+            vb = p.getPlotItem().getViewBox()
+            assert not vb.autoRangeEnabled()[0]
+            assert vb.viewRange()[0] == pytest.approx(span)

@@ -84,6 +84,11 @@ def test_review_scrubs_frames_with_cursor_and_probe_pose(qtbot, session):
         qtbot.mouseClick(win.play_btn, Qt.MouseButton.LeftButton)
     qtbot.mouseClick(win.play_btn, Qt.MouseButton.LeftButton)
     assert not win._play.isActive()
+    # the scan-plane view: the fitted arcs with their centres
+    arcs = win.data.fit["arcs"]
+    assert len(win.fit_items.centres) == len(arcs) > 0
+    assert [tuple(c.getData()[i][0] for i in (0, 1)) for c in win.fit_items.centres] == [
+        (a["cx"], a["cy"]) for a in arcs]
 
 
 def test_bean_curd_measurement_by_clicks_matches_ground_truth_and_undoes(qtbot, session):

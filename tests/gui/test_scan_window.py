@@ -1,6 +1,7 @@
 """Real clicks drive the real window: a whole simulated scan, and the emergency stop key."""
 
 import dataclasses
+import json
 import math
 
 import pytest
@@ -42,6 +43,15 @@ def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
     force = win.tele.view()[:, 4]  # plotted only once the sensor is calibrated
     assert math.isnan(force[0]) and abs(force[-1]) < 1.0
     assert win.start_btn.isEnabled()
+    # the scan-plane view shows each fitted arc with its centre and radius
+    fit = json.loads((sessions[0] / "session.json").read_text())["fit"]
+    legend = win.arc_view.getPlotItem().legend
+    for arc, item, centre in zip(fit["arcs"], win.fit_items.arcs, win.fit_items.centres,
+                                 strict=True):
+        assert list(centre.getData()[0]) == [arc["cx"]] and list(centre.getData()[1]) == [
+            arc["cy"]]
+        assert f"R {arc['r']:.1f} mm" in legend.getLabel(item).text
+        assert len(item.getData()[0]) > 10
     win.save_screenshot(tmp_path / "shot.png")
 
 
@@ -121,3 +131,20 @@ def test_a_scan_that_cannot_write_its_session_says_why(qtbot, tmp_path, monkeypa
         qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     assert sig.args == ["fault"]
     assert "FileExistsError" in win.stage_label.text() and win.start_btn.isEnabled()
+
+
+def test_a_window_that_stops_answering_pauses_the_scan(qtbot, tmp_path):
+    """A frozen window cannot take an emergency stop from its button: the scan process lifts
+    the probe off when the window's heartbeat stops, and the operator resumes."""
+    import time
+
+    win = _window(qtbot, tmp_path, window_timeout_s=1.0)  # the whole arc: a long sweep
+    qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
+    time.sleep(2.0)  # the GUI thread does nothing: no heartbeat
+    qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
+    assert "the window did not respond for" in win.message.text()
+    assert win.pause_btn.text() == "Resume"
+    with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
+        qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+    assert sig.args == ["done"]

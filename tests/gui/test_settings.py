@@ -33,7 +33,7 @@ def test_settings_are_saved_and_come_back_next_run(qtbot, tmp_path):
     dlg.sessions.setText(str(tmp_path / "my sessions"))
     dlg.accept()
     assert win.config.scan.force_setpoint_n == pytest.approx(3.2)
-    assert len(win.arc_items) == 3
+    assert len(win.fit_items.arcs) == 3 and len(win.fit_items.centres) == 3
 
     again = _win(qtbot, tmp_path)  # the next run
     c = again.config

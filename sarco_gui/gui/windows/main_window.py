@@ -37,9 +37,7 @@ from sarco_gui.engine import records as R
 from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
 from sarco_gui.gui.drawing import (
-    ARC_COLOURS,
-    arc_xy,
-    circle_xy,
+    FitItems,
     frame_rect,
     probe_outline,
     scan_plane_view,
@@ -79,6 +77,8 @@ def save_screenshot(widget: QWidget, path: Path) -> None:
 
 TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry
 LIVE_3D_POINTS = 40_000  # points drawn in the live 3D view (software OpenGL: ~25 ms a frame)
+LIVE_SPAN_S = 120.0  # the telemetry plots show the last two minutes (a whole sweep and more)
+HEARTBEAT_MS = 250  # the scan pauses if the window is silent for scan.window_timeout_s
 WORKSPACE_MM = 210.0  # half-width of the scan-plane view before a fit (r reaches 185 mm)
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
 
@@ -120,6 +120,9 @@ class MainWindow(QMainWindow):
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.redraw)
         self._timer.start(25)
+        self._alive = QTimer(self)  # tells the scan process that this window still answers
+        self._alive.timeout.connect(self._heartbeat)
+        self._alive.start(HEARTBEAT_MS)
 
     # --- layout -------------------------------------------------------------------------------
     def _build(self, device: str) -> None:
@@ -187,11 +190,7 @@ class MainWindow(QMainWindow):
                                            name="points", antialias=False)
         self.out_item = self.arc_view.plot([], [], pen=None, symbol="x", symbolSize=7,
                                            symbolPen="m", name="outliers")
-        self.alg_item = self.arc_view.plot([], [], pen=pg.mkPen("b", width=1,
-                                                                style=Qt.PenStyle.DashLine),
-                                           name="algebraic circle")
-        self.arc_items: list = []
-        self._rebuild_arc_items()
+        self.fit_items = FitItems(self.arc_view, self.config.fit.n_arcs)
         self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
 
         self.f_plot = time_plot("Radial force Fr", "force [N]")
@@ -313,6 +312,9 @@ class MainWindow(QMainWindow):
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
         self._fit, self._frame, self.outcome = None, None, None
         self.cloud_view.clear()
+        self.fit_items.show(None)
+        self.pts_item.setData([], [])
+        self.out_item.setData([], [])
         self._calibrated = False
         self.arc_view.setRange(xRange=(-WORKSPACE_MM, WORKSPACE_MM),
                                yRange=(-WORKSPACE_MM, WORKSPACE_MM + 30), padding=0)
@@ -326,6 +328,10 @@ class MainWindow(QMainWindow):
         self._set_buttons(running=True)
         self.pause_btn.setText("Pause")
         self.stage_label.setText("Connecting to the devices …")
+
+    def _heartbeat(self) -> None:
+        if self.launcher is not None and self.launcher.running():
+            self.launcher.heartbeat()
 
     def toggle_pause(self) -> None:
         if self.launcher is None:
@@ -360,6 +366,8 @@ class MainWindow(QMainWindow):
             self.state = rec.new
             self.state_label.setText(rec.new)
             self.pause_btn.setText("Resume" if rec.new == "Paused" else "Pause")
+            if rec.new == "Paused":
+                self.message.setText(f"Paused: {rec.reason}")
         elif isinstance(rec, R.ProgressRecord):
             self._progress = rec  # shown by the redraw timer: labels repaint the window
         elif isinstance(rec, R.CalibrationRecord):
@@ -395,11 +403,8 @@ class MainWindow(QMainWindow):
 
     def _rebuild_arc_items(self) -> None:
         """One curve (and legend entry) per configured arc."""
-        for item in self.arc_items:
-            self.arc_view.removeItem(item)
-        self.arc_items = [self.arc_view.plot([], [], pen=pg.mkPen(ARC_COLOURS[i % 4], width=3),
-                                             name=f"arc {i + 1}")
-                          for i in range(self.config.fit.n_arcs)]
+        self.fit_items.remove()
+        self.fit_items = FitItems(self.arc_view, self.config.fit.n_arcs)
 
     def _draw_fit(self) -> None:
         rec = self._fit
@@ -410,16 +415,10 @@ class MainWindow(QMainWindow):
         rows = rows[(rows >= 0) & (rows < len(pts))]
         self.out_item.setData(pts[rows, 0], pts[rows, 1])
         alg = rec.fit["algebraic"]
-        self.alg_item.setData(*circle_xy(alg["cx"], alg["cy"], alg["r"]))
         half = alg["r"] + 45.0
         self.arc_view.setRange(xRange=(alg["cx"] - half, alg["cx"] + half),
                                yRange=(alg["cy"] - half, alg["cy"] + half), padding=0)
-        arcs = rec.fit["arcs"]
-        for item, arc in zip(self.arc_items, arcs + [None] * len(self.arc_items), strict=False):
-            if arc is None:
-                item.setData([], [])
-                continue
-            item.setData(*arc_xy(arc))
+        self.fit_items.show(rec.fit)
 
     def _probe_3d(self, r: float, th: float, psi: float) -> None:
         """Move the probe in the 3D view at most 5 times a second, and only when it moved: each
@@ -488,7 +487,7 @@ class MainWindow(QMainWindow):
             self.th_curve.setData(t, d[:, 2])
             self.psi_curve.setData(t, d[:, 3])
             self.r_curve.setData(t, d[:, 1])
-            set_time_span(self.f_plot, t[0], t[-1])
+            set_time_span(self.f_plot, max(t[0], t[-1] - LIVE_SPAN_S), t[-1])  # scrolls
             self._pose = self._pose_3d = tuple(d[-1, 1:4])
             self._dirty = False
 

@@ -38,9 +38,7 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui.gui.drawing import (
-    ARC_COLOURS,
-    arc_xy,
-    circle_xy,
+    FitItems,
     frame_rect,
     probe_outline,
     scan_plane_view,
@@ -268,14 +266,9 @@ class ReviewWindow(QMainWindow):
                                symbolSize=2, symbolBrush=(90, 90, 90, 120), symbolPen=None,
                                name="points")
         fit = self.data.fit
-        if fit:
-            alg = fit["algebraic"]
-            self.arc_view.plot(*circle_xy(alg["cx"], alg["cy"], alg["r"]),
-                               pen=pg.mkPen("b", width=1, style=Qt.PenStyle.DashLine),
-                               name="algebraic circle")
-            for i, arc in enumerate(fit.get("arcs", [])):
-                self.arc_view.plot(*arc_xy(arc), pen=pg.mkPen(ARC_COLOURS[i % 4], width=3),
-                                   name=f"arc {i + 1} (R {arc['r']:.1f} mm)")
+        if fit and fit.get("algebraic"):
+            self.fit_items = FitItems(self.arc_view, len(fit.get("arcs", [])))
+            self.fit_items.show(fit)
 
     # --- frames -------------------------------------------------------------------------------
     def show_frame(self, i: int) -> None:
