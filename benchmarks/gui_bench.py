@@ -219,6 +219,19 @@ def _instrument(win, log: list) -> None:
 
     win.bridge.record.connect(on_record)
 
+    import gc
+
+    started: dict[int, float] = {}
+
+    def gc_timer(phase, info):  # garbage collections in this process, by generation
+        if phase == "start":
+            started[info["generation"]] = time.perf_counter()
+        elif info["generation"] in started:
+            log.append((started.pop(info["generation"]), time.perf_counter(),
+                        f"  garbage collection (gen {info['generation']})"))
+
+    gc.callbacks.append(gc_timer)
+
     from PySide6.QtCore import QEvent
 
     def event(ev, base=win.event):  # the window paints all its widgets on UpdateRequest
@@ -231,6 +244,44 @@ def _instrument(win, log: list) -> None:
             log.append((t0, time.perf_counter(), "window repaint (UpdateRequest)"))
 
     win.event = event
+
+
+class _PaintLog:
+    """App-wide event filter noting when each widget's paint began (a paint ends about where
+    the next one begins), so the worst repaints can name the panels they drew."""
+
+    def __init__(self, app) -> None:
+        from PySide6.QtCore import QEvent, QObject
+
+        events: list[tuple[float, str]] = []
+        self.events = events
+        paint = QEvent.Type.Paint
+
+        def name(obj) -> str:
+            size = f"{obj.width()}×{obj.height()}"
+            while type(obj).__name__ == "QWidget" and obj.parent() is not None:
+                obj = obj.parent()  # a viewport or a container: name what holds it
+            n = f"{type(obj).__name__} {size}"
+            title = getattr(getattr(obj, "plotItem", None), "titleLabel", None)
+            if title is not None and title.text:
+                return f"{n} '{title.text[:28]}'"
+            text = obj.text() if callable(getattr(obj, "text", None)) else ""
+            return f"{n} '{text[:28]}'" if text else n
+
+        class Filter(QObject):
+            def eventFilter(self, obj, ev):  # noqa: N802 - Qt API
+                if ev.type() == paint:
+                    events.append((time.perf_counter(), name(obj)))
+                return False
+
+        self._filter = Filter()
+        app.installEventFilter(self._filter)
+
+    def between(self, a: float, b: float) -> list[tuple[float, str]]:
+        """(ms until the next paint or ``b``, widget) of the paints that began in [a, b]."""
+        ev = [e for e in self.events if a <= e[0] <= b]
+        return [(1000 * ((ev[k + 1][0] if k + 1 < len(ev) else b) - t), n)
+                for k, (t, n) in enumerate(ev)]
 
 
 def _heartbeat(app, until, period_ms: int = 5) -> np.ndarray:
@@ -293,11 +344,14 @@ def _gaps_report(label: str, ticks: np.ndarray, skip_s: float) -> np.ndarray:
     return g
 
 
-def bench_heartbeat(app, quick: bool, tmp: Path) -> None:
+def bench_heartbeat(app, quick: bool, tmp: Path, paint_log: bool = False) -> None:
     theta = (-10.0, 0.0) if quick else None
     rng = "−10…0°" if quick else "the full default θ range"
     print(f"\n== GUI heartbeat (5 ms timer) during a whole scan at --speed max, {rng} ==")
     win = _window(tmp / "heartbeat", theta)
+    from sarco_gui.gui.main import freeze_startup_objects
+
+    freeze_startup_objects()  # as sarco-gui does once its window is built
     win.show()
     _pump(app, 0.5)
     t_idle = time.perf_counter()
@@ -318,6 +372,7 @@ def bench_heartbeat(app, quick: bool, tmp: Path) -> None:
             stages.append((time.perf_counter(), s))
         return bool(done)
 
+    paints = _PaintLog(app) if paint_log else None
     sampler = _GilSampler()
     sampler.start()
     t0 = time.perf_counter()
@@ -361,6 +416,10 @@ def bench_heartbeat(app, quick: bool, tmp: Path) -> None:
         print(f"    {1000 * (b - a):6.1f} ms at +{a - t0:6.1f} s [{stage[:40]}]: {desc}; "
               f"GUI thread on the CPU {gui_cpu:.0f} ms (timed work {own:.0f} ms), waiting "
               f"{1000 * (b - a) - gui_cpu:.0f} ms (for the GIL or a core)")
+        if paints is not None:
+            drawn = sorted(paints.between(a, b), reverse=True)
+            print(f"        {len(drawn)} widget paints; longest: " + ", ".join(
+                f"{n} {ms:.0f} ms" for ms, n in drawn[:6]))
         for tw, late, where in sampler.late:
             if a <= tw <= b + 0.05:
                 print(f"        sampler {1000 * late:4.0f} ms late; other threads: {where}")
@@ -380,6 +439,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs, a −10…0° scan")
     ap.add_argument("--check", action="store_true", help="exit 1 if a target is missed")
     ap.add_argument("--parts", default="3d,plots,heartbeat")
+    ap.add_argument("--paint-log", action="store_true",
+                    help="heartbeat: name the widgets painted in the worst gaps (slower)")
     a = ap.parse_args(argv)
     rc = _under_xvfb(argv)
     if rc is not None:
@@ -396,7 +457,7 @@ def main(argv=None) -> int:
         if "plots" in parts:
             bench_plots(app, a.quick, Path(tmp))
         if "heartbeat" in parts:
-            bench_heartbeat(app, a.quick, Path(tmp))
+            bench_heartbeat(app, a.quick, Path(tmp), a.paint_log)
     return target.finish(a.check)
 
 
