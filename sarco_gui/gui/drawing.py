@@ -62,6 +62,8 @@ def ultrasound_view(title: str, view_box: pg.ViewBox | None = None
     w.setLabel("left", "depth", units="mm")
     w.invertY(True)
     w.setAspectLocked(True)
+    # depth starts at the probe face: a tall panel shows more depth, never negative depths
+    w.getPlotItem().getViewBox().setLimits(yMin=-1.0)
     fix_axes(w)
     image = pg.ImageItem(axisOrder="row-major")
     w.addItem(image)

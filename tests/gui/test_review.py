@@ -84,6 +84,10 @@ def test_review_scrubs_frames_with_cursor_and_probe_pose(qtbot, session):
         qtbot.mouseClick(win.play_btn, Qt.MouseButton.LeftButton)
     qtbot.mouseClick(win.play_btn, Qt.MouseButton.LeftButton)
     assert not win._play.isActive()
+    # the force plot starts at the sensor's calibration: compensated, in air, about 0 N
+    cal = win.data.meta["calibration"]["force"]["t_s"]
+    ts, fs = win.f_curve.getData()
+    assert ts[0] > cal and abs(fs[0]) < 1.0 and abs(fs).max() < 10.0
     # the scan-plane view: the fitted arcs with their centres
     arcs = win.data.fit["arcs"]
     assert len(win.fit_items.centres) == len(arcs) > 0
@@ -220,3 +224,22 @@ def test_press_and_drag_measures_too(qtbot, session):
     send(QEvent.Type.MouseButtonRelease, b, left, none)
     ms = win.book.all()
     assert len(ms) == 1 and ms[0].thickness_mm == pytest.approx(20.0, abs=0.2)
+
+
+def test_force_before_the_calibration_is_not_plotted(qtbot, session):
+    """The reading stamped with the calibration's own time was taken before it (it still holds
+    the probe's weight); the CSV rounds that time, so it may sort either side of the float."""
+    meta = json.loads((session / "session.json").read_text())
+    with open(session / "telemetry.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    cal = meta["calibration"]["force"]["t_s"]
+    k = min(range(1, len(rows)), key=lambda i: abs(float(rows[i][0]) - cal))  # its row
+    raw = float(rows[k][0])
+    rows[k][6] = "-3.9000"  # the probe's weight, uncompensated
+    with open(session / "telemetry.csv", "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows(rows)
+    meta["calibration"]["force"]["t_s"] = raw - 1e-12  # as the engine's clock had it
+    (session / "session.json").write_text(json.dumps(meta))
+    win = _review(qtbot, session)
+    ts, fs = win.f_curve.getData()
+    assert ts[0] > raw and fs.min() > -3.0

@@ -244,14 +244,17 @@ class ReviewWindow(QMainWindow):
 
     def _draw_session(self) -> None:
         tel = self.data.telemetry
+        self.f_curve = None
         if len(tel.get("t_s", ())):
             t = tel["t_s"]
             force = np.array(tel["force_n"], dtype=float)
             cal = ((self.data.meta.get("calibration") or {}).get("force") or {}).get("t_s")
             shown = np.isfinite(force)
             if isinstance(cal, int | float):  # before it, the reading held the probe's weight
-                shown &= t >= cal
-            self.f_plot.plot(t[shown], force[shown], pen=pg.mkPen("k", width=1))
+                # (the row stamped with the calibration's own time was read before it; the
+                # CSV rounds times to 0.1 ms)
+                shown &= t > cal + 1e-4
+            self.f_curve = self.f_plot.plot(t[shown], force[shown], pen=pg.mkPen("k", width=1))
             self.f_plot.plot(t, tel["force_setpoint_n"],
                              pen=pg.mkPen("#2e7d32", style=Qt.PenStyle.DashLine))
             self.a_plot.addLegend(offset=(5, 5))
