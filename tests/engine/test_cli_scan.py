@@ -88,7 +88,10 @@ def test_a_killed_scan_leaves_a_readable_session(tmp_path):
     s = summarize(folder)
     assert s["state"] == "interrupted"
     assert s["n_frames"] > 20 and s["n_clouds"] == 8 and s["fit"]["algebraic"] is not None
-    assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.2)
+    # the sweep had begun (force held near the set point; the control quality itself is
+    # measured by test_scan and scan_bench: a run at 4× real time on a loaded machine may
+    # have only its first, least settled second of sweep here)
+    assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.4)
     assert not any("missing" in p for p in s["problems"])
     meta = json.loads((folder / "session.json").read_text())  # never half written
     assert meta["state"] == "running"
