@@ -116,7 +116,9 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
                         pass
                 if world:
                     world.close()
-                raise
+                if str(exc).startswith(name):
+                    raise
+                raise DeviceError(f"{name}: {exc}") from None  # say which device
             statuses.append(DeviceStatus(name, driver, dev.port, f"FAILED: {exc}", False))
     return DeviceSet(motion, force, camera, ultrasound, now, sleep, world, statuses)
 

@@ -43,6 +43,8 @@ def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
     force = win.tele.view()[:, 4]  # plotted only once the sensor is calibrated
     assert math.isnan(force[0]) and abs(force[-1]) < 1.0
     assert win.start_btn.isEnabled()
+    assert win.device_lights.states == dict.fromkeys(
+        ("motion", "force", "camera", "ultrasound"), "ok")
     # the scan-plane view shows each fitted arc with its centre and radius
     fit = json.loads((sessions[0] / "session.json").read_text())["fit"]
     legend = win.arc_view.getPlotItem().legend
@@ -93,6 +95,8 @@ def test_devices_that_cannot_open_are_reported_and_nothing_is_left_running(qtbot
         qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     assert sig.args == ["fault"]
     assert "could not start" in win.message.text() and "no-such-port" in win.message.text()
+    assert win.device_lights.states["motion"] == "fault"
+    assert "no-such-port" in win.device_lights.labels["motion"].text()
     assert win.start_btn.isEnabled()
     assert list((tmp_path / "sessions").iterdir()) == []  # no empty session folder
 

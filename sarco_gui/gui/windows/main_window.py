@@ -47,6 +47,7 @@ from sarco_gui.gui.drawing import (
 )
 from sarco_gui.gui.ring import RingBuffer
 from sarco_gui.gui.views.cloud3d import CloudView3D
+from sarco_gui.gui.widgets.device_lights import DeviceLights
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
 
 __all__ = ["MainWindow", "save_screenshot"]
@@ -78,6 +79,7 @@ def save_screenshot(widget: QWidget, path: Path) -> None:
 TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry
 LIVE_3D_POINTS = 40_000  # points drawn in the live 3D view (software OpenGL: ~25 ms a frame)
 LIVE_SPAN_S = 120.0  # the telemetry plots show the last two minutes (a whole sweep and more)
+DEVICE_FAULTS = ("watchdog", "device")  # fault kinds that are about a device (its light: red)
 HEARTBEAT_MS = 250  # the scan pauses if the window is silent for scan.window_timeout_s
 WORKSPACE_MM = 210.0  # half-width of the scan-plane view before a fit (r reaches 185 mm)
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
@@ -168,9 +170,8 @@ class MainWindow(QMainWindow):
         for w in (self.state_label, self.stage_label, self.progress, self.remaining):
             sv.addWidget(w)
         lv.addWidget(status)
-        self.devices_label = QLabel(f"Devices: {device}\n(opened when the scan starts)")
-        self.devices_label.setWordWrap(True)
-        lv.addWidget(self.devices_label)
+        self.device_lights = DeviceLights(device)
+        lv.addWidget(self.device_lights)
         self.message = QLabel("")
         self.message.setWordWrap(True)
         lv.addWidget(self.message)
@@ -312,6 +313,7 @@ class MainWindow(QMainWindow):
         self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
         self._fit, self._frame, self.outcome = None, None, None
         self.cloud_view.clear()
+        self.device_lights.reset()
         self.fit_items.show(None)
         self.pts_item.setData([], [])
         self.out_item.setData([], [])
@@ -381,13 +383,13 @@ class MainWindow(QMainWindow):
             self._draw_fit()
             self.cloud_view.set_fit(rec.fit, self._z_mm)
         elif isinstance(rec, R.SessionStarted):
-            devs = rec.info.get("devices", [])
-            self.devices_label.setText("Devices:\n" + "\n".join(
-                f"{'●' if d['ok'] else '✖'} {d['device']}: {d['state']}" for d in devs))
+            self.device_lights.show_statuses(rec.info.get("devices", []))
         elif isinstance(rec, (R.WarningRecord, R.FaultRecord)):
             text = rec.message if isinstance(rec, R.WarningRecord) else \
                 f"FAULT: {rec.message} → {rec.reaction}"
             self.message.setText(text)
+            if isinstance(rec, R.FaultRecord) and rec.kind in DEVICE_FAULTS:
+                self.device_lights.fault(rec.message)
         elif isinstance(rec, R.SessionClosed):
             self._show_progress()
             self.outcome = (rec.state, rec.reason)
@@ -395,6 +397,7 @@ class MainWindow(QMainWindow):
             self.stage_label.setText(f"{rec.state}: {rec.reason}")
             where = self.launcher.folder if self.launcher else None
             if where is None:
+                self.device_lights.fault(rec.reason)
                 self.message.setText(f"The scan could not start: {rec.reason}")
                 self.statusBar().showMessage("No session was recorded")
             else:
