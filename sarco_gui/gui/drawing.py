@@ -50,7 +50,7 @@ def scan_plane_view(title: str = "Scan plane (robot frame)") -> pg.PlotWidget:
     w.setLabel("bottom", "x", units="mm")
     w.setLabel("left", "y", units="mm")
     w.showGrid(x=True, y=True, alpha=0.3)
-    w.addLegend(offset=(5, 5))
+    w.addLegend(offset=(5, -5))  # bottom left: the arch and the probe are at the top
     return w
 
 
