@@ -85,7 +85,7 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
 
 # Records the display may skip when the window falls behind (the session has them all).
 _DROPPABLE = ("TelemetryRecord", "FrameRecord", "ProgressRecord")
-_PAUSABLE = ("Capture", "Approach", "Sweep")  # states in which the window watchdog pauses
+_PAUSABLE = ("Approach", "Sweep")  # the probe near or on the skin: the window watchdog pauses
 _BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
 DISPLAY_CLOUD_POINTS = 8_000  # the window shows at most this many points of each cloud
 

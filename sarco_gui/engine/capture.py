@@ -49,7 +49,8 @@ MOVE_ATTEMPTS = 5
 
 
 def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop,
-                   wait: Callable[[], None] | None = None) -> list[Capture]:
+                   wait: Callable[[], None] | None = None,
+                   pauses: Callable[[], int] = lambda: 0) -> list[Capture]:
     """Move the eye-in-hand camera through the capture angles and take a cloud at each.
 
     The θ and z recorded with each cloud are the *measured* axis positions when the frame was
@@ -61,15 +62,18 @@ def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop,
     caps = []
     for i, theta in enumerate(angles):
         progress(f"capturing at θ = {theta:g}°", i / len(angles))
-        for _ in range(MOVE_ATTEMPTS):  # a pause stops the axes: a cut-short move is redone
+        tries = 0  # a pause stops the axes: a cut-short move is redone, and not counted
+        while True:
+            before = pauses()
             devs.motion.move(theta=theta)
             wait()
             st = devs.motion.status
             if abs(st.theta_deg - theta) <= THETA_TOLERANCE_DEG:
                 break
-        else:
-            raise DeviceError(f"capture: the arc axis stopped at θ = {st.theta_deg:.2f}°, not "
-                              f"at {theta:g}° ({MOVE_ATTEMPTS} tries)")
+            tries += pauses() == before
+            if tries >= MOVE_ATTEMPTS:
+                raise DeviceError(f"capture: the arc axis stopped at θ = {st.theta_deg:.2f}°, "
+                                  f"not at {theta:g}° ({MOVE_ATTEMPTS} tries)")
         try:
             frame = devs.camera.capture()
         except DeviceError as exc:  # one dropped frame is not a reason to stop: retry once

@@ -145,15 +145,18 @@ class ScanEngine:
         if here not in (State.CAPTURE, State.APPROACH, State.SWEEP):
             self.emit(R.WarningRecord(self.now(), f"cannot pause in {here.value}; continuing"))
             return
+        # a Resume pressed before this pause has nothing to resume; an abort (which also sets
+        # _resume) pressed during the lift-off must not be lost, so it is checked on its own
+        self._resume.clear()
         self.sweeper.lift_off()  # stops every axis: whatever move was under way is cut short
         self.pauses += 1
         self._to(State.PAUSED, reason)
         if self.cfg.scan.headless_pause_aborts and not self.interactive:
             raise ScanStopped("aborted", "pause", f"{reason}; no operator to resume the scan")
-        self._resume.clear()
-        while not self._resume.is_set():
+        while not (self._resume.is_set() or self._abort.is_set() or self._estop.is_set()):
             self.devs.sleep(self.cfg.scan.control_period_s)
             self.sweeper.watch_streams(in_contact=False)
+        self._pause.clear()  # pauses asked for while pausing or paused are answered by this one
         if self._estop.is_set() or self._abort.is_set():
             self.checkpoint()
         back = State.CAPTURE if here == State.CAPTURE else State.APPROACH
@@ -273,7 +276,8 @@ class ScanEngine:
             self.progress(stage, 0.06 + 0.14 * f)
 
         caps = capture_clouds(self.devs, c, progress,
-                              wait=lambda: self.sweeper.wait_motion(30, "capturing", None))
+                              wait=lambda: self.sweeper.wait_motion(30, "capturing", None),
+                              pauses=lambda: self.pauses)
         for i, cap in enumerate(caps):
             self.emit(R.CloudRecord(self.now(), i, cap.theta_deg, cap.z_mm, cap.points_mm))
         self.sweeper.wait_motion(30, "capture done", 0.2)

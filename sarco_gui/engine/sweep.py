@@ -169,17 +169,30 @@ class Sweeper:
                 raise ScanStopped("fault", "no-contact",
                                   f"no skin contact {sc.max_path_deviation_mm:g} mm past the "
                                   "fitted surface: the subject may have moved")
-        self.settle(timeout_s=10.0)
+        self.settle(timeout_s=10.0, paused=paused, r_min_mm=r0 - sc.max_path_deviation_mm)
         return not paused()  # lifted off while settling: make contact again
 
-    def settle(self, timeout_s: float, ff_mm_s: float = 0.0) -> bool:
-        """Force loop on r alone until within tolerance for settle_time_s (or timeout)."""
+    def settle(self, timeout_s: float, ff_mm_s: float = 0.0, paused=None,
+               r_min_mm: float | None = None) -> bool:
+        """Force loop on r alone until within tolerance for settle_time_s (or timeout).
+
+        ``paused()`` true ends it at once (a pause lifted the probe off: there is nothing to
+        settle); r below ``r_min_mm`` is a no-contact fault, as in the approach."""
         e, sc, m = self.e, self.e.cfg.scan, self.e.devs.motion
+        from sarco_gui.engine.engine import ScanStopped  # noqa: PLC0415
+
         good_since, t_end = None, e.now() + timeout_s
         while e.now() < t_end:
             v = self.controller.update(self.force_n, sc.control_period_s, ff_mm_s)
             m.velocity(r=v)
             self.period(in_contact=True)
+            if paused is not None and paused():
+                return False
+            if r_min_mm is not None and m.status.r_mm < r_min_mm:
+                m.velocity(r=0.0)
+                raise ScanStopped("fault", "no-contact",
+                                  f"no skin contact {sc.max_path_deviation_mm:g} mm past the "
+                                  "fitted surface while settling: the subject may have moved")
             if abs(self.force_n - sc.force_setpoint_n) <= sc.settle_tolerance_n:
                 good_since = e.now() if good_since is None else good_since
                 if e.now() - good_since >= sc.settle_time_s:

@@ -29,7 +29,17 @@ def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidge
     w.showGrid(x=True, y=True, alpha=0.3)
     w.setMinimumHeight(120)
     w.getPlotItem().setDownsampling(auto=True, mode="peak")  # minutes of 100 Hz samples
-    w.getPlotItem().getViewBox().enableAutoRange(x=False, y=True)
+    vb = w.getPlotItem().getViewBox()
+    vb.enableAutoRange(x=False, y=True)
+
+    def keep_time_manual(*_) -> None:  # the "A" button or the menu's "X axis: Auto"
+        if vb.autoRangeEnabled()[0]:
+            vb.enableAutoRange(x=False)
+            bounds = vb.childrenBounds()[0]  # show all the data instead, once
+            if bounds is not None:
+                set_time_span(w, bounds[0], bounds[1])
+
+    vb.sigStateChanged.connect(keep_time_manual)
     fix_axes(w)
     return w
 

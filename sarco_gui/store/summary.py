@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from sarco_gui.store.catalog import open_session
 
 __all__ = ["format_summary", "summarize"]
@@ -34,7 +36,8 @@ def summarize(folder: str | Path) -> dict:
     if state == "running":
         state = "interrupted"
     force = tele["force_n"][tele["state"] == "Sweep"]
-    t, theta = tele["t_s"], frames["theta_deg"]
+    force = force[np.isfinite(force)]  # a missing column reads as NaN: JSON has no NaN
+    t, theta = tele["t_s"][np.isfinite(tele["t_s"])], frames["theta_deg"]
     fit = s.fit or {}
     trans = meta.get("transitions", [])
     clouds = sorted((s.folder / "clouds").glob("theta_*.ply"))

@@ -108,3 +108,15 @@ def test_summary_of_a_damaged_session(tmp_path):
     assert any("session.json is damaged" in p for p in s["problems"])
     assert any("incomplete" in p for p in s["problems"])
     assert s["force"]["mean_n"] == pytest.approx(2.5)
+
+
+def test_summary_of_telemetry_without_a_force_column_is_valid_json(tmp_path):
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "session.json").write_text('{"state": "done"}')
+    (d / "telemetry.csv").write_text("t_s,state,z_mm,r_mm,theta_deg,psi_deg\n"
+                                     "0.0,Sweep,150,30,-1,2\n0.01,Sweep,150,30,-1,2\n")
+    s = summarize(d)
+    assert s["force"] == {"mean_n": None, "sd_n": None, "max_n": None}
+    assert any("no column force_n" in p for p in s["problems"])
+    json.loads(json.dumps(s, allow_nan=False))  # what --json prints is valid JSON

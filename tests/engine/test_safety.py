@@ -154,3 +154,37 @@ def test_emergency_stop_from_another_thread_with_a_slow_stop_command(tmp_path, s
         assert devs.world.motion.axes["r"].actual >= 179.0
     finally:
         devs.close()
+
+
+def test_an_abort_during_a_pauses_lift_off_is_not_lost(tmp_path):
+    """The window closes (abort) just after Pause: the engine must not wait in Paused for a
+    Resume nobody will press, with the probe hovering over the skin."""
+    from sarco_gui.devices.factory import open_devices
+    from sarco_gui.engine.engine import ScanEngine
+    from sarco_gui.store.session import SessionWriter
+
+    cfg = config(**SHORT)
+    devs = open_devices(cfg.devices, speed=None)
+    try:
+        eng = ScanEngine(devs, cfg)
+        eng.interactive = True
+        writer = SessionWriter(tmp_path / "s", cfg.hand_eye)
+        eng.subscribe(writer)
+        in_sweep = threading.Event()
+        eng.subscribe(lambda rec: isinstance(rec, R.StateChanged) and rec.new == "Sweep" and
+                      in_sweep.set())
+        eng.start()
+        assert in_sweep.wait(120)
+        eng.pause()
+        for _ in range(2000):  # the sweep took the request: it is lifting off now
+            if not eng._pause.is_set():
+                break
+            threading.Event().wait(0.001)
+        assert eng.state == State.SWEEP  # still lifting off, not yet Paused
+        eng.abort()
+        assert eng.wait(60), f"still {eng.state.value} after the abort"
+        writer.close()
+        assert eng.outcome[0] == "aborted"
+        assert devs.world.motion.axes["r"].actual >= 179.0
+    finally:
+        devs.close()

@@ -7,12 +7,13 @@ another, no timer ever running); the plots' time span is now set by the window."
 import time
 
 import numpy as np
+import pyqtgraph as pg
 import pytest
 
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config
 from sarco_gui.engine import records as R
-from sarco_gui.gui.drawing import set_time_span, time_plot
+from sarco_gui.gui.drawing import fix_axes, set_time_span, time_plot
 from sarco_gui.gui.windows.main_window import MainWindow
 
 T = np.arange(0, 300, 0.01)
@@ -26,7 +27,14 @@ def _restless_lengths(qtbot, follow_data: bool) -> list[tuple[int, int, int]]:
 
 
 def _restless(qtbot, follow_data: bool, width: int) -> list[tuple[int, int, int]]:
-    w = time_plot("Radial force Fr", "force [N]")
+    if follow_data:  # the plot as the window built it before: its time axis auto-ranges
+        w = pg.PlotWidget(title="Radial force Fr")
+        w.setLabel("left", "force [N]")
+        w.setLabel("bottom", "time", units="s")
+        w.getPlotItem().setDownsampling(auto=True, mode="peak")
+        fix_axes(w)
+    else:
+        w = time_plot("Radial force Fr", "force [N]")
     w.getPlotItem().setClipToView(True)
     qtbot.addWidget(w)
     curve = w.plot([], [], pen="k", antialias=False)
@@ -60,8 +68,6 @@ def test_time_plots_settle_after_every_redraw(qtbot):
 def test_the_detector_sees_the_loop_of_a_time_axis_that_follows_the_data(qtbot):
     """The same plot with the time axis auto-ranged loops for some lengths (pyqtgraph 0.14):
     proof that the test above would see the loop if it came back."""
-    import pyqtgraph as pg
-
     restless = _restless_lengths(qtbot, follow_data=True)
     if not restless and pg.__version__ != "0.14.0":
         pytest.skip(f"pyqtgraph {pg.__version__} may have fixed the loop")
@@ -85,3 +91,16 @@ def test_the_scanning_window_sets_its_time_span_and_scrolls(qtbot, tmp_path):
             vb = p.getPlotItem().getViewBox()
             assert not vb.autoRangeEnabled()[0]
             assert vb.viewRange()[0] == pytest.approx(span)
+
+
+def test_the_auto_range_button_cannot_hand_the_time_axis_back_to_pyqtgraph(qtbot):
+    w = time_plot("Radial force Fr", "force [N]")
+    qtbot.addWidget(w)
+    w.plot(T[:6000], Y[:6000])
+    set_time_span(w, 0.0, 10.0)
+    vb = w.getPlotItem().getViewBox()
+    w.getPlotItem().autoBtnClicked()  # what the "A" button does
+    assert not vb.autoRangeEnabled()[0]
+    assert vb.viewRange()[0] == pytest.approx([T[0], T[5999]], abs=0.2)  # all the data
+    vb.enableAutoRange(x=True)  # the menu's "X axis: Auto"
+    assert not vb.autoRangeEnabled()[0]

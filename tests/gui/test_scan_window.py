@@ -9,6 +9,7 @@ from PySide6.QtCore import Qt
 
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config
+from sarco_gui.engine import records as R
 from sarco_gui.gui.windows.main_window import MainWindow
 
 
@@ -142,13 +143,21 @@ def test_a_window_that_stops_answering_pauses_the_scan(qtbot, tmp_path):
     the probe off when the window's heartbeat stops, and the operator resumes."""
     import time
 
-    win = _window(qtbot, tmp_path, window_timeout_s=1.0)  # the whole arc: a long sweep
+    win = _window(qtbot, tmp_path, window_timeout_s=2.0)  # the whole arc: a long sweep
+    seen = []
+    win.bridge.record.connect(seen.append)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
-    time.sleep(2.0)  # the GUI thread does nothing: no heartbeat
+    time.sleep(3.5)  # the GUI thread does nothing: no heartbeat
     qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
     assert "the window did not respond for" in win.message.text()
     assert win.pause_btn.text() == "Resume"
+    paused = next(r for r in seen if isinstance(r, R.StateChanged) and r.new == "Paused")
+    assert paused.old == "Sweep"
+    # the probe was lifted off the skin (r + 10 mm) before the engine said Paused
+    r = [(t.t_s, t.r_mm) for t in seen if isinstance(t, R.TelemetryRecord)
+         and paused.t_s - 3.0 <= t.t_s <= paused.t_s]
+    assert r[-1][1] - min(v for _, v in r) >= 9.0, r[-5:]
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
         qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
     assert sig.args == ["done"]

@@ -27,6 +27,7 @@ class DeviceLights(QGroupBox):
         lay.setSpacing(2)
         self.labels: dict[str, QLabel] = {}
         self.states: dict[str, str] = {}
+        self.ports: dict[str, str] = {}  # transport (port, URL) → device key, once opened
         for key, _name, _words in DEVICES:
             lab = QLabel()
             lab.setTextFormat(Qt.TextFormat.RichText)
@@ -50,21 +51,34 @@ class DeviceLights(QGroupBox):
 
     def show_statuses(self, statuses: list[dict]) -> None:
         """The devices as the scan opened them (``SessionStarted.info["devices"]``)."""
+        self.ports = {}
         for st in statuses:
             key = self.device_named(str(st.get("device", "")))
             if key is not None:
                 self.set(key, "ok" if st.get("ok") else "fault", str(st.get("state", "")))
+                port = str(st.get("transport") or "")  # a serial port, a URL, a serial no.
+                if len(port) > 3:
+                    self.ports[port] = key
 
     def fault(self, message: str) -> str | None:
-        """Turn the light of the device a fault message names red; its key, or None."""
-        key = self.device_named(message)
+        """Turn the light of the device a fault message is about red; its key, or None."""
+        key = self.device_about(message)
         if key is not None:
             self.set(key, "fault", message)
         return key
 
+    def device_about(self, message: str) -> str | None:
+        """The device a message is about: the one whose port it names; else the one the last
+        clause names (``"calibrating the force sensor: axes still moving"`` is about the
+        axes); else the one named earliest."""
+        for port, key in self.ports.items():
+            if port in message:
+                return key
+        return self.device_named(message.rsplit(": ", 1)[-1]) or self.device_named(message)
+
     @staticmethod
     def device_named(text: str) -> str | None:
-        """The device a message is about: the one whose name appears earliest in it."""
+        """The device whose name appears earliest in ``text``."""
         low = text.lower()
         best: tuple[int, int, str] | None = None
         for key, _name, words in DEVICES:
