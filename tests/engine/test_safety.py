@@ -1,6 +1,7 @@
 """Every safety path on the twin, through its fault injection: the reaction, the retract, and
 the session closed with its status and reason."""
 
+import contextlib
 import json
 import threading
 
@@ -59,7 +60,10 @@ def test_camera_frame_drop_is_retried(tmp_path):
     assert any("camera frame lost" in w and "retrying" in w for w in warnings)
 
 
-def test_pause_resume_and_abort_from_another_thread(tmp_path):
+@contextlib.contextmanager
+def interactive_engine(folder):
+    """An engine with an operator (pauses wait for Resume) on the simulated devices, writing a
+    session to ``folder``; the devices are closed afterwards."""
     from sarco_gui.devices.factory import open_devices
     from sarco_gui.engine.engine import ScanEngine
     from sarco_gui.store.session import SessionWriter
@@ -69,8 +73,15 @@ def test_pause_resume_and_abort_from_another_thread(tmp_path):
     try:
         eng = ScanEngine(devs, cfg)
         eng.interactive = True
-        writer = SessionWriter(tmp_path / "s", cfg.hand_eye)
+        writer = SessionWriter(folder, cfg.hand_eye)
         eng.subscribe(writer)
+        yield eng, devs, writer
+    finally:
+        devs.close()
+
+
+def test_pause_resume_and_abort_from_another_thread(tmp_path):
+    with interactive_engine(tmp_path / "s") as (eng, devs, _writer):
         states = []
         in_sweep = threading.Event()
 
@@ -98,8 +109,6 @@ def test_pause_resume_and_abort_from_another_thread(tmp_path):
         assert eng.wait(120)
         assert eng.outcome[0] == "aborted" and states[-1] == "Done"
         assert devs.world.motion.axes["r"].actual >= 179.0
-    finally:
-        devs.close()
 
 
 def test_soft_force_limit_warns_and_slows_the_sweep(tmp_path):
@@ -159,17 +168,7 @@ def test_emergency_stop_from_another_thread_with_a_slow_stop_command(tmp_path, s
 def test_an_abort_during_a_pauses_lift_off_is_not_lost(tmp_path):
     """The window closes (abort) just after Pause: the engine must not wait in Paused for a
     Resume nobody will press, with the probe hovering over the skin."""
-    from sarco_gui.devices.factory import open_devices
-    from sarco_gui.engine.engine import ScanEngine
-    from sarco_gui.store.session import SessionWriter
-
-    cfg = config(**SHORT)
-    devs = open_devices(cfg.devices, speed=None)
-    try:
-        eng = ScanEngine(devs, cfg)
-        eng.interactive = True
-        writer = SessionWriter(tmp_path / "s", cfg.hand_eye)
-        eng.subscribe(writer)
+    with interactive_engine(tmp_path / "s") as (eng, devs, writer):
         in_sweep = threading.Event()
         eng.subscribe(lambda rec: isinstance(rec, R.StateChanged) and rec.new == "Sweep" and
                       in_sweep.set())
@@ -186,5 +185,3 @@ def test_an_abort_during_a_pauses_lift_off_is_not_lost(tmp_path):
         writer.close()
         assert eng.outcome[0] == "aborted"
         assert devs.world.motion.axes["r"].actual >= 179.0
-    finally:
-        devs.close()
