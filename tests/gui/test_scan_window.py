@@ -73,15 +73,22 @@ def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
     assert "retracted" in win.outcome[1]
 
 
-def test_pause_and_resume_buttons(qtbot, tmp_path):
+@pytest.mark.parametrize("how", ["button", "shortcut"])
+def test_pause_and_resume_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
     win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
+
+    def press():
+        if how == "button":
+            qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+        else:
+            qtbot.keyClick(win, Qt.Key.Key_P, Qt.KeyboardModifier.ControlModifier)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
-    qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+    press()
     qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
     assert win.pause_btn.text() == "Resume"
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
-        qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+        press()
     assert sig.args == ["done"]
 
 
