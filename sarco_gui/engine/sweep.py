@@ -147,12 +147,12 @@ class Sweeper:
         """One try; False when a pause (the engine's count is no longer ``pauses``) cut it
         short."""
         e, sc, m = self.e, self.e.cfg.scan, self.e.devs.motion
-        from sarco_gui.engine.engine import ScanStopped  # noqa: PLC0415
 
         def paused() -> bool:
             return e.pauses != pauses
 
         r0, psi0, _, _ = e.path.at(theta0)
+        r_min = r0 - sc.max_path_deviation_mm  # deeper than this: the skin is not where fitted
         m.move(theta=theta0, psi=psi0, r=min(r0 + sc.approach_standoff_mm, R_RETRACTED_MM))
         self.wait_motion(30, "approaching the skin", 0.22)
         if paused():  # the move to the stand-off was cut short
@@ -164,13 +164,21 @@ class Sweeper:
             self.period(in_contact=True)
             if paused():
                 return False
-            if m.status.r_mm < r0 - sc.max_path_deviation_mm:
-                m.velocity(r=0.0)
-                raise ScanStopped("fault", "no-contact",
-                                  f"no skin contact {sc.max_path_deviation_mm:g} mm past the "
-                                  "fitted surface: the subject may have moved")
-        self.settle(timeout_s=10.0, paused=paused, r_min_mm=r0 - sc.max_path_deviation_mm)
+            self._check_depth(r_min)
+        self.settle(timeout_s=10.0, paused=paused, r_min_mm=r_min)
         return not paused()  # lifted off while settling: make contact again
+
+    def _check_depth(self, r_min_mm: float, when: str = "") -> None:
+        """r below ``r_min_mm`` (past the fitted surface) without the force reached: stop r
+        and fault — the subject is not where the fit put it."""
+        m, sc = self.e.devs.motion, self.e.cfg.scan
+        if m.status.r_mm < r_min_mm:
+            from sarco_gui.engine.engine import ScanStopped  # noqa: PLC0415
+
+            m.velocity(r=0.0)
+            raise ScanStopped("fault", "no-contact",
+                              f"no skin contact {sc.max_path_deviation_mm:g} mm past the "
+                              f"fitted surface{when}: the subject may have moved")
 
     def settle(self, timeout_s: float, ff_mm_s: float = 0.0, paused=None,
                r_min_mm: float | None = None) -> bool:
@@ -179,7 +187,6 @@ class Sweeper:
         ``paused()`` true ends it at once (a pause lifted the probe off: there is nothing to
         settle); r below ``r_min_mm`` is a no-contact fault, as in the approach."""
         e, sc, m = self.e, self.e.cfg.scan, self.e.devs.motion
-        from sarco_gui.engine.engine import ScanStopped  # noqa: PLC0415
 
         good_since, t_end = None, e.now() + timeout_s
         while e.now() < t_end:
@@ -188,11 +195,8 @@ class Sweeper:
             self.period(in_contact=True)
             if paused is not None and paused():
                 return False
-            if r_min_mm is not None and m.status.r_mm < r_min_mm:
-                m.velocity(r=0.0)
-                raise ScanStopped("fault", "no-contact",
-                                  f"no skin contact {sc.max_path_deviation_mm:g} mm past the "
-                                  "fitted surface while settling: the subject may have moved")
+            if r_min_mm is not None:
+                self._check_depth(r_min_mm, " while settling")
             if abs(self.force_n - sc.force_setpoint_n) <= sc.settle_tolerance_n:
                 good_since = e.now() if good_since is None else good_since
                 if e.now() - good_since >= sc.settle_time_s:

@@ -185,3 +185,37 @@ def test_an_abort_during_a_pauses_lift_off_is_not_lost(tmp_path):
         writer.close()
         assert eng.outcome[0] == "aborted"
         assert devs.world.motion.axes["r"].actual >= 179.0
+
+
+@pytest.mark.parametrize("when, words", [
+    ("approach", "fitted surface: the subject"),  # gone before the probe reached the skin
+    ("settling", "fitted surface while settling"),  # gone while the force settled at contact
+])
+def test_a_subject_gone_from_the_fitted_surface_is_a_no_contact_fault(tmp_path, when, words):
+    """The probe goes no more than max_path_deviation_mm past the fitted surface looking for
+    the skin, whether it is still making contact or already settling the force."""
+    from sarco_gui.devices.factory import open_devices
+    from sarco_gui.engine.scan_run import run_scan
+
+    cfg = config(**SHORT)
+    devs = open_devices(cfg.devices, speed=None, hand_eye=cfg.hand_eye)
+    state = {"s": "", "done": False}
+
+    def move_the_subject_away(rec):
+        if isinstance(rec, R.StateChanged):
+            state["s"] = rec.new
+        hit = (when == "approach" and isinstance(rec, R.ProgressRecord)
+               and rec.stage == "making contact") or \
+              (when == "settling" and isinstance(rec, R.TelemetryRecord)
+               and state["s"] == "Approach" and rec.force_n > 1.0)
+        if hit and not state["done"]:
+            state["done"] = True
+            devs.world.inject("subject-moves", shift_mm=(0.0, -15.0))  # 15 mm down, away
+
+    try:
+        eng = run_scan(devs, cfg, tmp_path / "s", subscribers=(move_the_subject_away,))
+        assert state["done"]
+        assert eng.outcome[0] == "fault" and words in eng.outcome[1], eng.outcome
+        assert devs.world.motion.axes["r"].actual >= 179.0  # retracted
+    finally:
+        devs.close()
