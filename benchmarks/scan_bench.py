@@ -27,7 +27,7 @@ from _targets import Targets  # noqa: E402
 
 from sarco_gui.config import Config  # noqa: E402
 from sarco_gui.devices.factory import open_devices  # noqa: E402
-from sarco_gui.engine.scan_run import run_scan  # noqa: E402
+from sarco_gui.runner import run_scan  # noqa: E402
 from sarco_gui.store.summary import summarize  # noqa: E402
 
 PAPER = {"force_mean_n": 2.49, "force_sd_n": 0.15, "sweep_s": 12 * 60, "capture_fit_s": 300.0,

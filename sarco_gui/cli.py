@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from sarco_gui import __version__
+from sarco_gui.devices.sim import FAULTS
 from sarco_gui.errors import SarcoError
 
 log = logging.getLogger("sarco")
@@ -114,8 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-FAULT_CHOICES = ("serial-unplug", "force-spike", "force-dropout", "axis-stall", "subject-moves",
-                 "camera-drop", "us-loss", "estop")
+# every fault of the twin but a garbled line (a scan survives it: retries, checksums)
+FAULT_CHOICES = tuple(f for f in FAULTS if f != "serial-garble")
 
 
 def _device_args(p: argparse.ArgumentParser) -> None:
@@ -267,8 +268,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
 def cmd_scan(args: argparse.Namespace) -> int:
     from sarco_gui.cloudtools import preload  # noqa: PLC0415
     from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
-    from sarco_gui.engine.faults import FaultInjector  # noqa: PLC0415
-    from sarco_gui.engine.scan_run import run_scan  # noqa: PLC0415
+    from sarco_gui.devices.sim.faults import FaultInjector  # noqa: PLC0415
+    from sarco_gui.runner import run_scan  # noqa: PLC0415
     from sarco_gui.store.summary import format_summary, summarize  # noqa: PLC0415
 
     cfg, speed = _config_and_devices(args)
@@ -296,8 +297,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(format_summary(args.out, summary))
-    state, reason = engine.outcome
-    return 0 if state == "done" else (3 if state == "aborted" else 4)
+    return engine.outcome[0].exit_status
 
 
 def cmd_session_summary(args: argparse.Namespace) -> int:

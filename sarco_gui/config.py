@@ -107,13 +107,21 @@ class ScanConfig:
     max_path_deviation_mm: float = 6.0  # r needed by the force loop vs the fitted arc
     headless_pause_aborts: bool = True  # no operator to resume: a pause ends the run
     window_timeout_s: float = 3.0  # the app's window silent this long in contact → pause
+    ultrasound_watchdog_s: float = 0.35  # no frame for this long in contact → fault (the
+    # twin streams at 10 fps: three and a half frame periods)
+    retract_r_mm: float = 180.0  # r of a retracted probe (the r axis's home, clear of any thigh)
+    force_calibration_tilts_deg: tuple[float, ...] = (-20.0, 0.0, 20.0)  # ψ of the in-air
+    # gravity calibration (paper: none; three tilts determine bias and probe weight)
 
     def __post_init__(self) -> None:
         if self.mode not in ("continuous", "stepwise"):
             raise ConfigError(f"scan.mode must be continuous or stepwise, got {self.mode!r}")
         _positive(self, "force_setpoint_n", "force_soft_limit_n", "force_hard_limit_n",
                   "theta_step_deg", "sweep_speed_deg_s", "control_period_s", "watchdog_s",
-                  "window_timeout_s")
+                  "window_timeout_s", "ultrasound_watchdog_s", "retract_r_mm")
+        if len(set(self.force_calibration_tilts_deg)) < 2:
+            raise ConfigError("scan.force_calibration_tilts_deg: at least two different tilts "
+                              "are needed to tell the probe's weight from the sensor's bias")
         if not self.force_setpoint_n < self.force_soft_limit_n < self.force_hard_limit_n:
             raise ConfigError("scan: need force_setpoint_n < force_soft_limit_n < "
                               "force_hard_limit_n")

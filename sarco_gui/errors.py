@@ -29,7 +29,16 @@ class ConfigError(SarcoError, ValueError):
 
 
 class DeviceError(SarcoError):
-    """A device could not be opened, or stopped answering."""
+    """A device could not be opened, or stopped answering.
+
+    ``device`` is the :class:`~sarco_gui.vocabulary.DeviceKind` it concerns, where the raiser
+    knows it (every driver does): fault records and the device lights read it, never the
+    message's wording.
+    """
+
+    def __init__(self, message: str, device: str | None = None) -> None:
+        super().__init__(message)
+        self.device = device
 
 
 class ProtocolError(DeviceError):

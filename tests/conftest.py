@@ -20,7 +20,7 @@ def scanned_session(tmp_path_factory):
     """
     from sarco_gui.config import Config
     from sarco_gui.devices.factory import open_devices
-    from sarco_gui.engine.scan_run import run_scan
+    from sarco_gui.runner import run_scan
 
     cfg = Config()
     cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-10.0,

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sarco_gui.errors import DeviceError
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["CloudFrame", "RealSenseCamera", "depth_frame_to_points", "intrinsics_dict"]
 
@@ -61,7 +62,7 @@ class RealSenseCamera:
         Frames streamed per capture so the temporal filter settles; the last is returned.
     """
 
-    kind = "camera"
+    kind = DeviceKind.CAMERA
     driver = "RealSense (pyrealsense2)"
 
     def __init__(self, serial: str | None = None, width: int = 1280, height: int = 720,
@@ -86,10 +87,11 @@ class RealSenseCamera:
         serials = [d.get_info(rs.camera_info.serial_number) for d in devices]
         if not serials:
             raise DeviceError("no RealSense camera is connected (the SDK found none); "
-                              "check the USB 3 cable, or use the simulated camera")
+                              "check the USB 3 cable, or use the simulated camera",
+                              device=DeviceKind.CAMERA)
         if self.serial and self.serial not in serials:
             raise DeviceError(f"RealSense camera {self.serial} not found (found: "
-                              f"{', '.join(serials)})")
+                              f"{', '.join(serials)})", device=DeviceKind.CAMERA)
         self.serial = self.serial or serials[0]
         cfg = rs.config()
         cfg.enable_device(self.serial)
@@ -99,7 +101,8 @@ class RealSenseCamera:
             profile = self._pipe.start(cfg)
         except RuntimeError as exc:
             raise DeviceError(f"RealSense camera {self.serial} could not stream "
-                              f"{self.width}×{self.height} depth: {exc}") from None
+                              f"{self.width}×{self.height} depth: {exc}",
+                              device=DeviceKind.CAMERA) from None
         stream = profile.get_stream(rs.stream.depth).as_video_stream_profile()
         self._intr = intrinsics_dict(stream.get_intrinsics())
         self._filters = [rs.spatial_filter(), rs.temporal_filter()]
@@ -107,14 +110,15 @@ class RealSenseCamera:
 
     def capture(self) -> CloudFrame:
         if self._pipe is None:
-            raise DeviceError("camera is not open")
+            raise DeviceError("camera is not open", device=DeviceKind.CAMERA)
         depth = None
         for _ in range(self.frames_per_capture):
             try:
                 frames = self._pipe.wait_for_frames(self.timeout_ms)
             except RuntimeError as exc:
                 raise DeviceError(f"no depth frame from camera {self.serial} within "
-                                  f"{self.timeout_ms} ms ({exc})") from None
+                                  f"{self.timeout_ms} ms ({exc})",
+                                  device=DeviceKind.CAMERA) from None
             depth = frames.get_depth_frame()
             for f in self._filters:
                 depth = f.process(depth)

@@ -21,6 +21,7 @@ from sarco_gui.devices.sim.world import SimWorld
 from sarco_gui.devices.transport import SerialTransport
 from sarco_gui.devices.ultrasound import IgtlUltrasound
 from sarco_gui.errors import DeviceError
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["DeviceSet", "DeviceStatus", "open_devices"]
 
@@ -98,9 +99,9 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
     sim_of = {"motion": cfg.motion_port == "sim", "force": cfg.force_port == "sim",
               "camera": cfg.camera == "sim", "ultrasound": cfg.ultrasound == "sim"}
     devices = (motion, force, camera, ultrasound)
-    for name, dev in (("motion controller", motion), ("force/torque sensor", force),
-                      ("depth camera", camera), ("ultrasound", ultrasound)):
-        kind = dev.kind
+    for dev in devices:
+        kind = DeviceKind(dev.kind)
+        name = kind.label
         driver = getattr(dev, "driver", type(dev).__name__)
         if sim_of[kind] and kind in ("motion", "force"):
             driver += " → firmware twin"
@@ -117,8 +118,9 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
                 if world:
                     world.close()
                 if str(exc).startswith(name):
+                    exc.device = kind
                     raise
-                raise DeviceError(f"{name}: {exc}") from None  # say which device
+                raise DeviceError(f"{name}: {exc}", device=kind) from None  # say which device
             statuses.append(DeviceStatus(name, driver, dev.port, f"FAILED: {exc}", False))
     return DeviceSet(motion, force, camera, ultrasound, now, sleep, world, statuses)
 
@@ -132,7 +134,8 @@ def _igtl(spec: str, now) -> IgtlUltrasound:
         return IgtlUltrasound(host or "127.0.0.1", int(port or 18944), name or "Image", now=now)
     except ValueError:
         raise DeviceError(f"devices.ultrasound: bad OpenIGTLink address {spec!r} "
-                          "(expected igtl://host:port/DeviceName)") from None
+                          "(expected igtl://host:port/DeviceName)",
+                          device=DeviceKind.ULTRASOUND) from None
 
 
 def _state(dev, sleep) -> str:

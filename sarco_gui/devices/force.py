@@ -25,6 +25,7 @@ import numpy as np
 from sarco_gui.devices.force_protocol import FrameParser, Wrench
 from sarco_gui.devices.transport import SerialTransport
 from sarco_gui.errors import DeviceError
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["ForceSensor", "GravityModel", "calibrate_gravity"]
 
@@ -99,7 +100,7 @@ class ForceSensor:
         Stream rate requested at :meth:`open`.
     """
 
-    kind = "force"
+    kind = DeviceKind.FORCE
     driver = "binary F/T frames over pyserial"
 
     def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
@@ -166,7 +167,8 @@ class ForceSensor:
         with self._lock:
             sel = [w.force for t, w in self._recent if t >= t0]
         if not sel:
-            raise DeviceError(f"no force readings in the last {since_s:g} s from {self.port}")
+            raise DeviceError(f"no force readings in the last {since_s:g} s from {self.port}",
+                              device=DeviceKind.FORCE)
         return np.mean(sel, axis=0)
 
     def stats(self) -> dict:

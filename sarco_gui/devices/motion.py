@@ -17,6 +17,7 @@ from collections.abc import Callable
 from sarco_gui.devices.motion_protocol import AXES, LineFramer, Reply, Status, encode, parse_line
 from sarco_gui.devices.transport import SerialTransport
 from sarco_gui.errors import DeviceError, ProtocolError
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["MotionController", "MotionStats"]
 
@@ -51,7 +52,7 @@ class MotionController:
         takes about a millisecond on a serial line, so a lost line is known within 0.2 s.
     """
 
-    kind = "motion"
+    kind = DeviceKind.MOTION
     driver = "sarco line protocol over pyserial"
 
     def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
@@ -89,7 +90,8 @@ class MotionController:
         self._lost_error = exc
         with self._lock:
             for ev, box in self._pending.values():
-                box.append(DeviceError(f"motion controller line {self.port} lost: {exc}"))
+                box.append(DeviceError(f"motion controller line {self.port} lost: {exc}",
+                                       device=DeviceKind.MOTION))
                 ev.set()
 
     # --- receiving --------------------------------------------------------------------------
@@ -149,21 +151,26 @@ class MotionController:
                 seq = self._seq
                 ev, box = threading.Event(), []
                 self._pending[seq] = (ev, box)
-            self.transport.write(encode(" ".join((f"#{seq}", verb, *args))))
+            try:
+                self.transport.write(encode(" ".join((f"#{seq}", verb, *args))))
+            except DeviceError as exc:
+                exc.device = DeviceKind.MOTION
+                raise
             if ev.wait(self.reply_timeout_s):
                 reply = box[0]
                 if isinstance(reply, Exception):
                     raise reply
                 if not reply.ok:
                     raise DeviceError(f"motion controller refused {verb}: "
-                                      f"{reply.error_code} {reply.message}".strip())
+                                      f"{reply.error_code} {reply.message}".strip(),
+                                      device=DeviceKind.MOTION)
                 return reply
             with self._lock:
                 self._pending.pop(seq, None)
             if attempt == 1:
                 self.stats.retries += 1
         raise DeviceError(f"motion controller on {self.port} did not answer {verb} "
-                          f"within {self.reply_timeout_s:g} s (twice)")
+                          f"within {self.reply_timeout_s:g} s (twice)", device=DeviceKind.MOTION)
 
     @staticmethod
     def _pairs(values: dict[str, float]) -> list[str]:
@@ -212,13 +219,15 @@ class MotionController:
         while True:
             st = self._status
             if self._lost_error is not None:
-                raise DeviceError(f"motion controller line {self.port} lost")
+                raise DeviceError(f"motion controller line {self.port} lost",
+                                  device=DeviceKind.MOTION)
             if st is not None and st.flag("fault"):
-                raise DeviceError(f"motion controller fault {st.fault}")
+                raise DeviceError(f"motion controller fault {st.fault}", device=DeviceKind.MOTION)
             if self.at_rest(st, fresh_ms):
                 return st
             if self.now() > t_end:
-                raise DeviceError(f"axes still moving after {timeout_s:g} s")
+                raise DeviceError(f"axes still moving after {timeout_s:g} s",
+                                  device=DeviceKind.MOTION)
             self.sleep(0.01)
 
     def fresh_after_ms(self, settle_s: float = 0.02) -> float:

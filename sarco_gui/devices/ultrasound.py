@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from sarco_gui.errors import DeviceError, InputFileError
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["FrameQueue", "IgtlUltrasound", "UltrasoundFrame", "import_frames"]
 
@@ -82,7 +83,7 @@ class FrameQueue:
 class IgtlUltrasound:
     """OpenIGTLink IMAGE client (e.g. PLUS server on port 18944)."""
 
-    kind = "ultrasound"
+    kind = DeviceKind.ULTRASOUND
     driver = "OpenIGTLink IMAGE client (pyigtl)"
 
     def __init__(self, host: str = "127.0.0.1", port: int = 18944, device_name: str = "Image",
@@ -111,7 +112,8 @@ class IgtlUltrasound:
             if time.monotonic() > t_end:
                 self._client.stop()
                 raise DeviceError(f"no OpenIGTLink server at {self.host}:{self.igtl_port} "
-                                  f"(waited {self.connect_timeout_s:g} s)")
+                                  f"(waited {self.connect_timeout_s:g} s)",
+                                  device=DeviceKind.ULTRASOUND)
             time.sleep(0.02)
         self._running = True
         self._thread = threading.Thread(target=self._poll, name="igtl-rx", daemon=True)

@@ -1,7 +1,7 @@
 """The capture and fit stages: home, move to the scan plane, take the clouds, fit the arcs.
 
-Plain functions over a :class:`DeviceSet`, used by ``sarco capture`` now and by the scan
-engine's Capture and Fit states.
+Plain functions over a :class:`DeviceSet`, used by ``sarco capture`` and by the scan engine's
+Capture and Fit steps.
 """
 
 from __future__ import annotations
@@ -18,8 +18,10 @@ from sarco_gui.core.fitting import ArcsFit, fit_arcs
 from sarco_gui.core.pointcloud import Capture, ScanPlaneCloud, scan_plane_points
 from sarco_gui.devices.factory import DeviceSet
 from sarco_gui.errors import DeviceError
+from sarco_gui.vocabulary import DeviceKind
 
-__all__ = ["CaptureResult", "capture_clouds", "fit_captures", "home", "move_to_scan_plane"]
+__all__ = ["CaptureResult", "capture_clouds", "fit_captures", "home", "move_to_scan_plane",
+           "take_cloud"]
 
 Progress = Callable[[str, float], None]  # (stage text, fraction 0..1)
 
@@ -48,38 +50,40 @@ THETA_TOLERANCE_DEG = 0.5  # a capture is taken only this close to its angle
 MOVE_ATTEMPTS = 5
 
 
-def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop,
-                   wait: Callable[[], None] | None = None,
-                   pauses: Callable[[], int] = lambda: 0) -> list[Capture]:
-    """Move the eye-in-hand camera through the capture angles and take a cloud at each.
+def take_cloud(devs: DeviceSet, theta: float, wait: Callable[[], None],
+               on_retry: Callable[[str], None] = lambda why: None) -> Capture:
+    """Move the camera to ``theta`` and take one cloud there.
 
-    The θ and z recorded with each cloud are the *measured* axis positions when the frame was
-    taken, not the commanded ones. ``wait`` waits for the axes to stop (the engine passes its
-    own, which records telemetry and honours commands meanwhile).
+    The move is repeated until θ is within ``THETA_TOLERANCE_DEG`` (at most
+    ``MOVE_ATTEMPTS`` times); one lost camera frame is retried. The θ and z recorded are the
+    *measured* axis positions when the frame was taken, not the commanded ones.
     """
+    for _ in range(MOVE_ATTEMPTS):
+        devs.motion.move(theta=theta)
+        wait()
+        st = devs.motion.status
+        if abs(st.theta_deg - theta) <= THETA_TOLERANCE_DEG:
+            break
+    else:
+        raise DeviceError(f"capture: the arc axis stopped at θ = {st.theta_deg:.2f}°, "
+                          f"not at {theta:g}° ({MOVE_ATTEMPTS} tries)", device=DeviceKind.MOTION)
+    try:
+        frame = devs.camera.capture()
+    except DeviceError as exc:  # one dropped frame is not a reason to stop: retry once
+        on_retry(f"camera frame lost at θ = {theta:g}° ({exc}); retrying")
+        frame = devs.camera.capture()
+    return Capture(st.theta_deg, frame.points_mm, st.z_mm)
+
+
+def capture_clouds(devs: DeviceSet, cfg: Config, progress: Progress = _noop) -> list[Capture]:
+    """Move the eye-in-hand camera through the capture angles and take a cloud at each
+    (``sarco capture``; the scan engine runs one Capture step per angle instead)."""
     angles = cfg.capture.angles_deg
-    wait = wait or (lambda: devs.motion.wait_idle(timeout_s=30))
     caps = []
     for i, theta in enumerate(angles):
         progress(f"capturing at θ = {theta:g}°", i / len(angles))
-        tries = 0  # a pause stops the axes: a cut-short move is redone, and not counted
-        while True:
-            before = pauses()
-            devs.motion.move(theta=theta)
-            wait()
-            st = devs.motion.status
-            if abs(st.theta_deg - theta) <= THETA_TOLERANCE_DEG:
-                break
-            tries += pauses() == before
-            if tries >= MOVE_ATTEMPTS:
-                raise DeviceError(f"capture: the arc axis stopped at θ = {st.theta_deg:.2f}°, "
-                                  f"not at {theta:g}° ({MOVE_ATTEMPTS} tries)")
-        try:
-            frame = devs.camera.capture()
-        except DeviceError as exc:  # one dropped frame is not a reason to stop: retry once
-            progress(f"camera frame lost at θ = {theta:g}° ({exc}); retrying", i / len(angles))
-            frame = devs.camera.capture()
-        caps.append(Capture(st.theta_deg, frame.points_mm, st.z_mm))
+        caps.append(take_cloud(devs, theta, lambda: devs.motion.wait_idle(timeout_s=30),
+                               lambda why, i=i: progress(why, i / len(angles))))
     progress("capture done", 1.0)
     devs.motion.move(theta=0.0)
     return caps

@@ -1,31 +1,12 @@
-"""Scan states and the only transitions allowed between them (docs/state-machine.md)."""
+"""The only transitions allowed between the engine's states (docs/state-machine.md); the states
+themselves are :class:`sarco_gui.vocabulary.State`."""
 
 from __future__ import annotations
 
-from enum import Enum
-
 from sarco_gui.errors import SarcoError
+from sarco_gui.vocabulary import State
 
 __all__ = ["TERMINAL", "TRANSITIONS", "IllegalTransition", "State", "check_transition"]
-
-
-class State(Enum):
-    IDLE = "Idle"
-    CONNECTING = "Connecting"
-    HOMING = "Homing"
-    MOVE_TO_SCAN_PLANE = "MoveToScanPlane"
-    CAPTURE = "Capture"
-    FIT = "Fit"
-    PLAN = "Plan"
-    APPROACH = "Approach"
-    SWEEP = "Sweep"
-    RETRACT = "Retract"
-    RETURN_HOME = "ReturnHome"
-    DONE = "Done"
-    PAUSED = "Paused"
-    ABORTING = "Aborting"
-    FAULT = "Fault"
-    EMERGENCY_STOP = "EmergencyStop"
 
 
 S = State
@@ -34,7 +15,8 @@ TRANSITIONS: dict[State, set[State]] = {
     S.IDLE: {S.CONNECTING},
     S.CONNECTING: {S.HOMING, S.ABORTING} | _SAFETY,
     S.HOMING: {S.MOVE_TO_SCAN_PLANE, S.ABORTING} | _SAFETY,
-    S.MOVE_TO_SCAN_PLANE: {S.CAPTURE, S.ABORTING} | _SAFETY,
+    S.MOVE_TO_SCAN_PLANE: {S.CALIBRATE_FORCE, S.ABORTING} | _SAFETY,
+    S.CALIBRATE_FORCE: {S.CAPTURE, S.FIT, S.ABORTING} | _SAFETY,  # Fit: a recorded one
     S.CAPTURE: {S.FIT, S.PAUSED, S.ABORTING} | _SAFETY,
     S.FIT: {S.PLAN, S.ABORTING} | _SAFETY,
     S.PLAN: {S.APPROACH, S.ABORTING} | _SAFETY,

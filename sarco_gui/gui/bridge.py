@@ -15,7 +15,7 @@ import time
 
 from PySide6.QtCore import QObject, QTimer, Signal
 
-from sarco_gui.engine import records as R
+from sarco_gui import records as R
 
 __all__ = ["EngineBridge"]
 

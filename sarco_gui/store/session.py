@@ -5,12 +5,20 @@ flushes them at least once a second, writes each frame as a lossless PNG (and, f
 its ground truth beside it) the moment it arrives, and rewrites ``session.json`` atomically
 (temporary file + rename) whenever it changes, so killing the process loses at most the last
 second and never leaves a half-written file behind.
+
+The engine subscribes it as *critical*: a write that fails (disk full, folder removed, no
+permission) raises :class:`SessionWriteError` naming the file and the OS error, and the scan
+faults and retracts. The writer then takes no more records but the closing one, for which it
+gives back a small reserve of disk space it set aside at the start, so that even a full disk
+still gets a ``session.json`` that says what happened. Nothing already written is touched.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import logging
 import os
 import time
 import uuid
@@ -18,10 +26,19 @@ from pathlib import Path
 
 import numpy as np
 
+from sarco_gui import records as R
 from sarco_gui.core.pointcloud import Capture
-from sarco_gui.engine import records as R
+from sarco_gui.errors import SarcoError
 
-__all__ = ["SCHEMA_VERSION", "SessionWriter", "new_session_dir"]
+__all__ = ["SCHEMA_VERSION", "SessionWriteError", "SessionWriter", "new_session_dir"]
+
+log = logging.getLogger(__name__)
+RESERVE_NAME = ".space-reserve"
+RESERVE_BYTES = 1 << 20  # enough for the closing session.json and the CSVs' last buffers
+
+
+class SessionWriteError(SarcoError):
+    """A file of the session could not be written (the message names it and the OS error)."""
 
 SCHEMA_VERSION = 1
 TELEMETRY_COLUMNS = ["t_s", "state", "z_mm", "r_mm", "theta_deg", "psi_deg", "force_n",
@@ -39,8 +56,12 @@ def new_session_dir(root: Path, subject: str) -> Path:
 
 def _atomic_json(path: Path, data: dict) -> None:
     tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(data, indent=2, default=_jsonable), encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2, default=_jsonable), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a partial copy; the previous file is intact
+        raise
 
 
 def _jsonable(o):
@@ -59,6 +80,10 @@ class SessionWriter:
     def __init__(self, folder: Path, hand_eye=None, flush_every_s: float = 0.5) -> None:
         self.folder = Path(folder)
         (self.folder / "frames").mkdir(parents=True, exist_ok=True)
+        self._reserve = self.folder / RESERVE_NAME
+        with self._writing(self._reserve):
+            self._reserve.write_bytes(b"\0" * RESERVE_BYTES)
+        self.error: str | None = None  # the first failed write; no record is taken after it
         self.hand_eye = hand_eye
         self.flush_every_s = flush_every_s
         self.meta: dict = {"schema_version": SCHEMA_VERSION, "state": "running",
@@ -75,21 +100,55 @@ class SessionWriter:
 
     # --- the subscriber -------------------------------------------------------------------
     def __call__(self, rec: R.Record) -> None:
-        handler = getattr(self, f"_on_{type(rec).__name__}", None)
-        if handler is not None:
-            handler(rec)
-        if time.monotonic() - self._last_flush >= self.flush_every_s:
-            self.flush()
+        if self.error is not None:  # failed: only the closing record, as far as the disk allows
+            if isinstance(rec, R.SessionClosed):
+                self._close_after_failure(rec)
+            return
+        try:
+            handler = getattr(self, f"_on_{type(rec).__name__}", None)
+            if handler is not None:
+                handler(rec)
+            if time.monotonic() - self._last_flush >= self.flush_every_s:
+                self.flush()
+        except SessionWriteError as exc:
+            self._failed(exc)
+            raise
+
+    @contextlib.contextmanager
+    def _writing(self, path: Path):
+        """OS errors inside become a :class:`SessionWriteError` that names ``path``."""
+        try:
+            yield
+        except OSError as exc:
+            try:
+                where = path.relative_to(self.folder)
+            except ValueError:
+                where = path
+            raise SessionWriteError(f"cannot write {where} in {self.folder}: "
+                                    f"{exc.strerror or exc}") from exc
+
+    def _failed(self, exc: SessionWriteError) -> None:
+        self.error = str(exc)
+        log.error("session writer: %s", exc)
+        self._reserve.unlink(missing_ok=True)  # the room the closing session.json needs
+
+    def _close_after_failure(self, rec: R.SessionClosed) -> None:
+        self.meta.update(state=rec.state, reason=rec.reason, ended_t_s=rec.t_s,
+                         writer_error=self.error, ended_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        self.close()
 
     def flush(self) -> None:
-        for f in (self._tele_f, self._frames_f):
+        for f, name in ((self._tele_f, "telemetry.csv"), (self._frames_f, "frames.csv")):
             if not f.closed:
-                f.flush()
-                os.fsync(f.fileno())
+                with self._writing(self.folder / name):
+                    f.flush()
+                    os.fsync(f.fileno())
         self._last_flush = time.monotonic()
 
     def _save_meta(self) -> None:
-        _atomic_json(self.folder / "session.json", self.meta)
+        path = self.folder / "session.json"
+        with self._writing(path):
+            _atomic_json(path, self.meta)
 
     def _on_SessionStarted(self, rec: R.SessionStarted) -> None:  # noqa: N802
         self.meta.update(session_id=rec.session_id, started_t_s=rec.t_s,
@@ -102,9 +161,10 @@ class SessionWriter:
         self._save_meta()
 
     def _on_TelemetryRecord(self, r: R.TelemetryRecord) -> None:  # noqa: N802
-        self._tele.writerow([f"{r.t_s:.4f}", r.state, f"{r.z_mm:.3f}", f"{r.r_mm:.3f}",
-                             f"{r.theta_deg:.3f}", f"{r.psi_deg:.3f}", f"{r.force_n:.4f}",
-                             f"{r.force_setpoint_n:.3f}"])
+        with self._writing(self.folder / "telemetry.csv"):
+            self._tele.writerow([f"{r.t_s:.4f}", r.state, f"{r.z_mm:.3f}", f"{r.r_mm:.3f}",
+                                 f"{r.theta_deg:.3f}", f"{r.psi_deg:.3f}",
+                                 f"{r.force_n:.4f}", f"{r.force_setpoint_n:.3f}"])
 
     def _on_CloudRecord(self, rec: R.CloudRecord) -> None:  # noqa: N802
         self._clouds.append(Capture(rec.theta_deg, rec.points_mm, rec.z_mm))
@@ -113,9 +173,13 @@ class SessionWriter:
         from sarco_gui.store.clouds import write_clouds  # noqa: PLC0415 - PLY writer
 
         if self._clouds and self.hand_eye is not None:
-            self.meta["clouds"] = write_clouds(self.folder, self._clouds, self.hand_eye)
+            with self._writing(self.folder / "clouds"):
+                self.meta["clouds"] = write_clouds(self.folder, self._clouds, self.hand_eye)
             self._clouds = []  # written: free the memory
-        np.save(self.folder / "clouds" / "scan_plane_xy.npy", rec.points_xy)
+        xy = self.folder / "clouds" / "scan_plane_xy.npy"
+        with self._writing(xy):
+            xy.parent.mkdir(exist_ok=True)
+            np.save(xy, rec.points_xy)
         self.meta["fit"] = rec.fit
         self._save_meta()
 
@@ -129,16 +193,24 @@ class SessionWriter:
         from PIL import Image  # noqa: PLC0415
 
         name = f"frame_{r.index:06d}.png"
-        Image.fromarray(r.image).save(self.folder / "frames" / name, optimize=False)
+        png = self.folder / "frames" / name
+        try:
+            with self._writing(png):
+                Image.fromarray(r.image).save(png, optimize=False)
+        except SessionWriteError:
+            png.unlink(missing_ok=True)  # a torn image that no row names
+            raise
         if r.truth is not None:
             truth = {"spacing_mm": list(r.spacing_mm),
                      "boundaries_mm": {k: [None if np.isnan(v) else round(float(v), 4)
                                            for v in arr] for k, arr in r.truth.items()}}
-            (self.folder / "frames" / f"frame_{r.index:06d}.truth.json").write_text(
-                json.dumps(truth))
-        self._frames.writerow([r.index, f"{r.t_s:.4f}", f"{r.theta_deg:.3f}",
-                               f"{r.psi_deg:.3f}", f"{r.r_mm:.3f}", f"{r.force_n:.4f}",
-                               f"frames/{name}"])
+            tj = self.folder / "frames" / f"frame_{r.index:06d}.truth.json"
+            with self._writing(tj):
+                tj.write_text(json.dumps(truth))
+        with self._writing(self.folder / "frames.csv"):
+            self._frames.writerow([r.index, f"{r.t_s:.4f}", f"{r.theta_deg:.3f}",
+                                   f"{r.psi_deg:.3f}", f"{r.r_mm:.3f}", f"{r.force_n:.4f}",
+                                   f"frames/{name}"])
         self.meta.setdefault("frame_spacing_mm", list(r.spacing_mm))
 
     def _on_CalibrationRecord(self, rec: R.CalibrationRecord) -> None:  # noqa: N802
@@ -154,7 +226,7 @@ class SessionWriter:
 
     def _on_FaultRecord(self, rec: R.FaultRecord) -> None:  # noqa: N802
         self.meta["faults"].append({"t_s": rec.t_s, "kind": rec.kind, "message": rec.message,
-                                    "reaction": rec.reaction})
+                                    "reaction": rec.reaction, "device": rec.device})
         self._save_meta()
 
     def _on_SessionClosed(self, rec: R.SessionClosed) -> None:  # noqa: N802
@@ -163,10 +235,21 @@ class SessionWriter:
         self.close()
 
     def close(self) -> None:
+        """Flush and close everything, and write ``session.json`` a last time. Never raises: a
+        failure here is logged and kept in ``error`` (the engine has already been told)."""
         if self.closed:
             return
-        self.flush()
-        self._tele_f.close()
-        self._frames_f.close()
-        self._save_meta()
         self.closed = True
+        steps = ((self.flush, None), (self._tele_f.close, "telemetry.csv"),
+                 (self._frames_f.close, "frames.csv"), (self._save_meta, None))
+        for step, name in steps:
+            try:
+                if name is None:
+                    step()
+                else:
+                    with self._writing(self.folder / name):
+                        step()
+            except SessionWriteError as exc:
+                self.error = self.error or str(exc)
+                log.error("session writer, closing: %s", exc)
+        self._reserve.unlink(missing_ok=True)

@@ -4,8 +4,8 @@ import pytest
 
 from sarco_gui.config import Config
 from sarco_gui.devices.factory import open_devices
-from sarco_gui.engine.faults import FaultInjector
-from sarco_gui.engine.scan_run import run_scan
+from sarco_gui.devices.sim.faults import FaultInjector
+from sarco_gui.runner import run_scan
 from sarco_gui.store.summary import summarize
 
 

@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from sarco_gui.engine import records as R
+from sarco_gui import records as R
 from sarco_gui.engine.states import State
 from tests.engine.conftest import SHORT, config, scan
 
@@ -195,7 +195,7 @@ def test_a_subject_gone_from_the_fitted_surface_is_a_no_contact_fault(tmp_path, 
     """The probe goes no more than max_path_deviation_mm past the fitted surface looking for
     the skin, whether it is still making contact or already settling the force."""
     from sarco_gui.devices.factory import open_devices
-    from sarco_gui.engine.scan_run import run_scan
+    from sarco_gui.runner import run_scan
 
     cfg = config(**SHORT)
     devs = open_devices(cfg.devices, speed=None, hand_eye=cfg.hand_eye)

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from sarco_gui.engine import records as R
+from sarco_gui import records as R
 from tests.engine.conftest import SHORT, config, scan
 
 

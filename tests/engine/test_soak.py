@@ -7,8 +7,8 @@ lands exactly where it is meant to."""
 import random
 import threading
 
+from sarco_gui import records as R
 from sarco_gui.devices.factory import open_devices
-from sarco_gui.engine import records as R
 from sarco_gui.engine.engine import ScanEngine
 from sarco_gui.engine.states import State
 from sarco_gui.store.catalog import open_session

@@ -51,7 +51,7 @@ def test_gui_bad_config_is_reported(tmp_path):
 
 
 def test_skipped_live_updates_are_reported_once_the_scan_process_ends(qtbot, tmp_path):
-    from sarco_gui.app import ScanLauncher
+    from sarco_gui.runner import ScanLauncher
 
     win = MainWindow(Config(), parse_gui_args(["--sessions-dir", str(tmp_path)]))
     qtbot.addWidget(win)

@@ -10,9 +10,9 @@ import numpy as np
 import pyqtgraph as pg
 import pytest
 
+from sarco_gui import records as R
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config
-from sarco_gui.engine import records as R
 from sarco_gui.gui.drawing import fix_axes, set_time_span, time_plot
 from sarco_gui.gui.windows.main_window import MainWindow
 

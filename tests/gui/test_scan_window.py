@@ -7,9 +7,9 @@ import math
 import pytest
 from PySide6.QtCore import Qt
 
+from sarco_gui import records as R
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config
-from sarco_gui.engine import records as R
 from sarco_gui.gui.windows.main_window import MainWindow
 
 

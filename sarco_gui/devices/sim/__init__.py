@@ -1,1 +1,9 @@
-"""See docs/architecture.md."""
+"""The simulated twin of every device (the default), and its phantom models.
+
+``FAULTS`` names the faults the twin can be made to have (``SimWorld.inject``, ``sarco scan
+--fault``); kept here, import-free, so the command line can offer them without loading the
+twin.
+"""
+
+FAULTS = ("serial-unplug", "serial-garble", "force-spike", "force-dropout", "axis-stall",
+          "subject-moves", "camera-drop", "us-loss", "estop")

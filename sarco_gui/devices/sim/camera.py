@@ -20,6 +20,7 @@ from sarco_gui.devices.camera import CloudFrame, depth_frame_to_points, intrinsi
 from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.phantoms import Model
 from sarco_gui.errors import DeviceError
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["D435I", "DepthNoise", "SimulatedRealSense", "render_depth_mm"]
 
@@ -112,7 +113,7 @@ class SimulatedRealSense:
         The *true* camera mount of the simulated device.
     """
 
-    kind = "camera"
+    kind = DeviceKind.CAMERA
     driver = "simulated D435i (pyrealsense2 software device)"
     port = "pyrealsense2 software device"
 
@@ -174,7 +175,7 @@ class SimulatedRealSense:
 
     def capture(self) -> CloudFrame:
         if self._dev is None:
-            raise DeviceError("camera is not open")
+            raise DeviceError("camera is not open", device=DeviceKind.CAMERA)
         with self._lock:
             self.clock.sleep(self.frames_per_capture / self.fps)
             theta, z = self.carriage()
@@ -189,7 +190,7 @@ class SimulatedRealSense:
                 frame = self._queue.wait_for_frame(500)
             except RuntimeError:
                 raise DeviceError("no depth frame from the camera within 500 ms "
-                                  "(frame dropped)") from None
+                                  "(frame dropped)", device=DeviceKind.CAMERA) from None
             df = frame.as_depth_frame()
             pts = depth_frame_to_points(df, self._pc)
             return CloudFrame(pts, df.get_timestamp() / 1e3, df.get_frame_number(),

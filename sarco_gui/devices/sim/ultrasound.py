@@ -22,6 +22,7 @@ from sarco_gui.core.kinematics import ProbePose
 from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.phantoms import Model, Tissue
 from sarco_gui.devices.ultrasound import FrameQueue, UltrasoundFrame
+from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["ProbeSpec", "SimulatedUltrasound", "render_frame"]
 
@@ -155,7 +156,7 @@ def _truth(tissues, tid, d_img, contact) -> dict[str, np.ndarray]:
 class SimulatedUltrasound:
     """Streams rendered frames at ``spec.fps`` of simulated time into a queue."""
 
-    kind = "ultrasound"
+    kind = DeviceKind.ULTRASOUND
     driver = "simulated linear array (B-mode twin)"
     port = "in-process"
 

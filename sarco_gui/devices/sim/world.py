@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from sarco_gui.core.frames import HandEye
 from sarco_gui.core.kinematics import ProbePose, probe_pose
+from sarco_gui.devices.sim import FAULTS
 from sarco_gui.devices.sim.camera import SimulatedRealSense
 from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.force_firmware import ForceFirmware
@@ -22,8 +23,6 @@ from sarco_gui.errors import ConfigError
 
 __all__ = ["FAULTS", "SimWorld"]
 
-FAULTS = ("serial-unplug", "serial-garble", "force-spike", "force-dropout", "axis-stall",
-          "subject-moves", "camera-drop", "us-loss", "estop")
 
 
 @dataclass(frozen=True)

@@ -31,9 +31,9 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui import __version__
-from sarco_gui.app import GuiOptions, ScanLauncher, resolve_sessions_dir
+from sarco_gui import records as R
+from sarco_gui.app import GuiOptions, resolve_sessions_dir
 from sarco_gui.config import Config
-from sarco_gui.engine import records as R
 from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
 from sarco_gui.gui.drawing import (
@@ -48,6 +48,7 @@ from sarco_gui.gui.drawing import (
 from sarco_gui.gui.ring import RingBuffer
 from sarco_gui.gui.views.cloud3d import CloudView3D
 from sarco_gui.gui.widgets.device_lights import DeviceLights
+from sarco_gui.runner import ScanLauncher
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
 
 __all__ = ["MainWindow", "save_screenshot"]

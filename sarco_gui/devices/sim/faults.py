@@ -1,10 +1,15 @@
 """Inject one simulated fault at the stage of a scan where it matters (``sarco scan --fault``):
-camera faults during the capture, everything else a few seconds into the sweep."""
+camera faults during the capture, everything else a few seconds into the sweep.
+
+Part of the twin: it watches the engine's records (it subscribes like any display) and acts on
+the simulated world, or presses the operator's e-stop. The engine knows nothing of it.
+"""
 
 from __future__ import annotations
 
+from sarco_gui import records as R
 from sarco_gui.devices.sim.world import SimWorld
-from sarco_gui.engine import records as R
+from sarco_gui.records import State
 
 __all__ = ["FaultInjector"]
 
@@ -17,6 +22,7 @@ class FaultInjector:
         self._sweep_t: float | None = None
 
     def attach(self, engine) -> None:
+        """``engine``: anything with ``subscribe(callback)`` and ``emergency_stop()``."""
         self.engine = engine
         engine.subscribe(self)
 
@@ -24,9 +30,9 @@ class FaultInjector:
         if self.injected_at is not None:
             return
         if isinstance(rec, R.StateChanged):
-            if rec.new == "Capture" and self.fault == "camera-drop":
+            if rec.new == State.CAPTURE and self.fault == "camera-drop":
                 self._inject(rec.t_s)
-            elif rec.new == "Sweep" and self._sweep_t is None:
+            elif rec.new == State.SWEEP and self._sweep_t is None:
                 self._sweep_t = rec.t_s
         elif (isinstance(rec, R.TelemetryRecord) and self._sweep_t is not None
               and rec.t_s >= self._sweep_t + self.after_s and self.fault != "camera-drop"):

@@ -1,7 +1,8 @@
 """Immutable records the engine emits to its subscribers (writer, GUI bridge, CLI progress).
 
-Every record carries ``t_s``, the device set's clock (simulated time for the twin), and units in
-its field names.
+The bottom layer beside ``core``: the engine, the store, the scan runner and the GUI all import
+it; it imports nothing of ours but the shared vocabulary. Every record carries ``t_s``, the
+device set's clock (simulated time for the twin), and units in its field names.
 """
 
 from __future__ import annotations
@@ -10,9 +11,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CalibrationRecord", "CloudRecord", "FaultRecord", "FitRecord", "FrameRecord",
-           "PathRecord", "ProgressRecord", "Record", "SessionClosed", "SessionStarted",
-           "StateChanged", "TelemetryRecord", "WarningRecord"]
+from sarco_gui.vocabulary import Command, DeviceKind, FaultKind, Outcome, State
+
+__all__ = ["CalibrationRecord", "CloudRecord", "Command", "DeviceKind", "FaultKind", "FaultRecord",
+           "FitRecord", "FrameRecord", "Outcome", "PathRecord", "ProgressRecord", "Record",
+           "SessionClosed", "SessionStarted", "State", "StateChanged", "TelemetryRecord",
+           "WarningRecord"]
 
 
 @dataclass(frozen=True)
@@ -101,12 +105,13 @@ class WarningRecord(Record):
 
 @dataclass(frozen=True)
 class FaultRecord(Record):
-    kind: str  # force-limit, watchdog, device, subject-moved, fit-implausible, ...
+    kind: str  # a FaultKind
     message: str
     reaction: str
+    device: str | None = None  # the DeviceKind the fault is about, where it is about one
 
 
 @dataclass(frozen=True)
 class SessionClosed(Record):
-    state: str  # done | aborted | fault | emergency-stop
+    state: str  # an Outcome
     reason: str

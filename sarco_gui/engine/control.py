@@ -1,0 +1,174 @@
+"""The control loop every step runs on: safety checks every period, waiting for the axes, the
+force loop's state, and the ways off the skin (lift off, retract, the safe retract of an exit).
+
+Every loop runs at the control period on the device set's clock and calls :meth:`Control.tick`,
+which reads the axes and the force, emits telemetry, and enforces the force limits; the stream
+watchdogs follow, then the context's ``check()`` honours pause, abort and emergency stop.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from typing import TYPE_CHECKING
+
+from sarco_gui import records as R
+from sarco_gui.core.force_control import RadialForceController
+from sarco_gui.engine.stops import Stopped
+from sarco_gui.errors import DeviceError
+from sarco_gui.records import DeviceKind, FaultKind, Outcome
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sarco_gui.engine.context import StepContext
+
+__all__ = ["Control"]
+
+log = logging.getLogger(__name__)
+
+
+class Control:
+    def __init__(self, ctx: StepContext) -> None:
+        self.ctx = ctx
+        self.controller = RadialForceController(ctx.cfg.scan.force_setpoint_n)
+        self.force_n = 0.0
+        # 2 s of (t, θ, ψ, r, F) to tag frames with the pose and force at their timestamp
+        self.history: deque[tuple[float, float, float, float, float]] = deque(maxlen=200)
+        self._soft_warned = False
+        self.slow = 1.0  # sweep speed factor: 0.3 above the soft force limit
+        self.estop_lock = None  # the engine's: a retract re-enables the drives only under it
+
+    # --- every period -------------------------------------------------------------------------
+    def tick(self, checks: bool = True):
+        """Read the axes and the force, emit telemetry; with ``checks``, enforce the limits."""
+        ctx, sc = self.ctx, self.ctx.cfg.scan
+        st = ctx.devs.motion.status
+        w = ctx.devs.force.latest
+        if st is None or w is None:
+            raise DeviceError("no data yet from the motion controller or the force sensor",
+                              device=DeviceKind.MOTION if st is None else DeviceKind.FORCE)
+        self.force_n = ctx.data.gravity.radial(w.force, st.theta_deg + st.psi_deg)
+        t = ctx.now()
+        self.history.append((t, st.theta_deg, st.psi_deg, st.r_mm, self.force_n))
+        ctx.emit(R.TelemetryRecord(t, ctx.state, st.z_mm, st.r_mm, st.theta_deg, st.psi_deg,
+                                   self.force_n, sc.force_setpoint_n))
+        if not checks:
+            return st
+        if self.force_n > sc.force_hard_limit_n:
+            self.emergency_retract()
+            raise Stopped(Outcome.FAULT, FaultKind.FORCE_LIMIT,
+                          f"radial force {self.force_n:.1f} N above the hard limit "
+                          f"{sc.force_hard_limit_n:g} N", DeviceKind.FORCE)
+        if self.force_n > sc.force_soft_limit_n:
+            self.slow = 0.3
+            if not self._soft_warned:
+                self._soft_warned = True
+                ctx.warn(f"radial force {self.force_n:.1f} N above the soft limit "
+                         f"{sc.force_soft_limit_n:g} N: slowing down")
+        elif self.force_n < sc.force_soft_limit_n * 0.8:
+            self.slow, self._soft_warned = 1.0, False
+        if st.flag("estop"):
+            raise Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP,
+                          "emergency stop (controller input)", DeviceKind.MOTION)
+        if st.flag("fault"):
+            raise DeviceError(f"motion controller fault {st.fault}", device=DeviceKind.MOTION)
+        return st
+
+    def watch_streams(self, in_contact: bool, strict: bool = False) -> None:
+        """The watchdogs: no data from a stream for its limit → fault (and retract if in
+        contact). The ultrasound is watched only near the skin (and at connection)."""
+        ctx, sc = self.ctx, self.ctx.cfg.scan
+        if strict:  # at connection: give every stream a moment to start
+            ctx.devs.sleep(max(sc.watchdog_s, 0.2))
+        streams = [(DeviceKind.MOTION, ctx.devs.motion.status_age_s(), sc.watchdog_s),
+                   (DeviceKind.FORCE, ctx.devs.force.age_s(), sc.watchdog_s)]
+        if in_contact or strict:
+            streams.append((DeviceKind.ULTRASOUND, ctx.devs.ultrasound.age_s(),
+                            max(sc.watchdog_s, sc.ultrasound_watchdog_s)))
+        for kind, age, limit in streams:
+            if age > limit:
+                if in_contact:
+                    self.emergency_retract()
+                name = "force sensor" if kind == DeviceKind.FORCE else kind.label
+                raise Stopped(Outcome.FAULT, FaultKind.WATCHDOG,
+                              f"no data from the {name} for {min(age, 99):.2f} s "
+                              f"(limit {limit:g} s)", kind)
+
+    def emergency_retract(self) -> None:
+        """r away from the skin at three times the force loop's top speed, now."""
+        try:
+            self.ctx.devs.motion.velocity(r=self.controller.gains.v_max_mm_s * 3)
+        except DeviceError as exc:
+            log.error("immediate retract command failed: %s", exc)
+
+    def period(self, in_contact: bool) -> None:
+        """One control period: wait, tick with checks, watch the streams, honour commands."""
+        self.ctx.devs.sleep(self.ctx.cfg.scan.control_period_s)
+        self.tick()
+        self.watch_streams(in_contact)
+        self.ctx.check()
+
+    def wait_motion(self, timeout_s: float, stage: str, fraction: float | None,
+                    checks: bool = True) -> None:
+        """Wait for the axes to come to rest, ticking and honouring commands meanwhile
+        (``fraction`` None: report no progress of its own; ``checks`` False: leaving the skin
+        after a fault — record, but let nothing stop the move)."""
+        ctx = self.ctx
+        m = ctx.devs.motion
+        fresh_ms = m.fresh_after_ms()
+        t_end = ctx.now() + timeout_s
+        if fraction is not None:
+            ctx.progress(stage, fraction)
+        while True:
+            ctx.devs.sleep(ctx.cfg.scan.control_period_s)
+            if checks:
+                st = self.tick()
+                self.watch_streams(in_contact=False)
+                ctx.check()
+            else:
+                try:
+                    st = self.tick(checks=False)
+                except DeviceError:
+                    st = m.status
+            if st is not None and st.flag("fault"):
+                raise DeviceError(f"motion controller fault {st.fault}", device=DeviceKind.MOTION)
+            if m.at_rest(st, fresh_ms):
+                return
+            if ctx.now() > t_end:
+                raise DeviceError(f"{stage}: axes still moving after {timeout_s:g} s",
+                                  device=DeviceKind.MOTION)
+
+    # --- leaving the skin ----------------------------------------------------------------------
+    def lift_off(self) -> None:
+        """Stop every axis and back r off by ``lift_off_mm`` (a pause)."""
+        m, sc = self.ctx.devs.motion, self.ctx.cfg.scan
+        m.velocity(theta=0.0, psi=0.0, r=0.0)
+        m.move(r=min(m.status.r_mm + sc.lift_off_mm, sc.retract_r_mm))
+        self.wait_motion(20, "lifting off", 0.5, checks=False)
+
+    def retract(self, fraction: float = 0.96) -> None:
+        self.ctx.devs.motion.move(r=self.ctx.cfg.scan.retract_r_mm)
+        self.wait_motion(30, "retracting", fraction, checks=False)
+
+    def safe_retract(self, after_estop: bool) -> bool:
+        """Retract whatever happened; True when the probe is confirmed away from the skin."""
+        m = self.ctx.devs.motion
+
+        def reenable() -> None:
+            with self.estop_lock:  # the stop has reached the drives before this
+                m.reset()
+                m.enable()
+
+        try:
+            if after_estop or (m.status is not None and not m.status.flag("enabled")):
+                reenable()
+            try:
+                m.velocity(theta=0.0, psi=0.0, r=0.0)
+            except DeviceError as exc:  # the drives were stopped after the status we read
+                log.warning("retract: %s; resetting the drives and retrying", exc)
+                reenable()
+                m.velocity(theta=0.0, psi=0.0, r=0.0)
+            self.retract(0.97)
+            return m.status is not None and m.status.r_mm >= self.ctx.cfg.scan.retract_r_mm - 1.0
+        except DeviceError as exc:
+            log.error("retract failed: %s", exc)
+            return False

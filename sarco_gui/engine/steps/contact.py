@@ -1,0 +1,177 @@
+"""On the skin: the approach (stand off, make contact, settle the force) and the sweep along
+the fitted arcs at a constant radial force, normal to the skin, recording every frame.
+
+The approach is a checkpoint: a pause anywhere in it (which lifts the probe off) starts it
+again from its stand-off. The sweep is not: a pause in it rewinds to the approach, which
+re-approaches at the θ the sweep last recorded, and the sweep carries on from there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sarco_gui import records as R
+from sarco_gui.engine.context import StepContext
+from sarco_gui.engine.steps import Step
+from sarco_gui.engine.stops import PauseRequested, Stopped
+from sarco_gui.records import FaultKind, Outcome, State
+
+__all__ = ["Approach", "Sweep", "settle"]
+
+SETTLE_TIMEOUT_S = 10.0  # at contact (the stepwise sweep allows 3 s per point)
+FRAME_MATCH_S = 0.02  # a frame further than 2 control periods + this from any pose is dropped
+
+
+def check_depth(ctx: StepContext, r_min_mm: float, when: str = "") -> None:
+    """r below ``r_min_mm`` (past the fitted surface) without the force reached: stop r and
+    fault — the subject is not where the fit put it."""
+    m, sc = ctx.devs.motion, ctx.cfg.scan
+    if m.status.r_mm < r_min_mm:
+        m.velocity(r=0.0)
+        raise Stopped(Outcome.FAULT, FaultKind.NO_CONTACT,
+                      f"no skin contact {sc.max_path_deviation_mm:g} mm past the fitted "
+                      f"surface{when}: the subject may have moved")
+
+
+def settle(ctx: StepContext, timeout_s: float, ff_mm_s: float = 0.0,
+           r_min_mm: float | None = None) -> bool:
+    """Force loop on r alone until within tolerance for ``settle_time_s`` (or a warning at
+    ``timeout_s``); r below ``r_min_mm`` is a no-contact fault, as in the approach."""
+    c, sc, m = ctx.control, ctx.cfg.scan, ctx.devs.motion
+    good_since, t_end = None, ctx.now() + timeout_s
+    while ctx.now() < t_end:
+        m.velocity(r=c.controller.update(c.force_n, sc.control_period_s, ff_mm_s))
+        c.period(in_contact=True)
+        if r_min_mm is not None:
+            check_depth(ctx, r_min_mm, " while settling")
+        if abs(c.force_n - sc.force_setpoint_n) <= sc.settle_tolerance_n:
+            good_since = ctx.now() if good_since is None else good_since
+            if ctx.now() - good_since >= sc.settle_time_s:
+                return True
+        else:
+            good_since = None
+    ctx.warn(f"force did not settle within {timeout_s:g} s ({c.force_n:.2f} N)")
+    return False
+
+
+class Approach(Step):
+    """Stand off at the θ the sweep starts (or resumes) from, move in until contact, settle."""
+
+    state = State.APPROACH
+    pausable = True
+
+    def run(self, ctx: StepContext) -> str:
+        c, sc, m = ctx.control, ctx.cfg.scan, ctx.devs.motion
+        theta0 = ctx.data.sweep_from_deg
+        r0, psi0, _, _ = ctx.data.path.at(theta0)
+        r_min = r0 - sc.max_path_deviation_mm  # deeper than this: the skin is not where fitted
+        m.move(theta=theta0, psi=psi0, r=min(r0 + sc.approach_standoff_mm, sc.retract_r_mm))
+        c.wait_motion(30, "approaching the skin", 0.22)
+        c.controller.reset()
+        ctx.progress("making contact", 0.23)
+        while c.force_n < sc.contact_threshold_n:
+            m.velocity(r=-sc.approach_speed_mm_s)
+            c.period(in_contact=True)
+            check_depth(ctx, r_min)
+        settle(ctx, SETTLE_TIMEOUT_S, r_min_mm=r_min)
+        return "in contact"
+
+
+class Sweep(Step):
+    """θ from where the approach made contact to the end of the path, continuously or in the
+    paper's steps. Resumes (after a pause and a new approach) from the last θ it recorded."""
+
+    state = State.SWEEP
+    pausable = True
+    checkpoint = False
+
+    def __init__(self) -> None:
+        self.frame_index = 0  # frames recorded so far, over every resumption
+
+    def run(self, ctx: StepContext) -> str:
+        ctx.devs.ultrasound.frames()  # frames from before the sweep are not the scan's
+        if ctx.cfg.scan.mode == "stepwise":
+            self._stepwise(ctx)
+        else:
+            self._continuous(ctx)
+        return "sweep complete"
+
+    # --- pauses of the sweep's own ---------------------------------------------------------
+    def _subject_moved(self, ctx: StepContext) -> str | None:
+        sc, h = ctx.cfg.scan, ctx.control.history
+        if len(h) >= 6 and abs(h[-1][4] - h[-6][4]) > sc.subject_jump_n:
+            return (f"the subject moved: force jumped {h[-6][4]:.1f} → {h[-1][4]:.1f} N "
+                    "within 50 ms")
+        st = ctx.devs.motion.status
+        r_path, *_ = ctx.data.path.at(st.theta_deg)
+        if abs(st.r_mm - r_path) > sc.max_path_deviation_mm:
+            return (f"the subject moved: the skin is {st.r_mm - r_path:+.1f} mm from the "
+                    "fitted arc")
+        return None
+
+    def _pause_if_moved(self, ctx: StepContext) -> None:
+        why = self._subject_moved(ctx)
+        if why:
+            ctx.devs.motion.velocity(theta=0.0, psi=0.0, r=0.0)
+            raise PauseRequested(why)
+
+    # --- the two ways of sweeping ----------------------------------------------------------
+    def _continuous(self, ctx: StepContext) -> None:
+        c, sc, m, path = ctx.control, ctx.cfg.scan, ctx.devs.motion, ctx.data.path
+        end, span = sc.theta_end_deg, sc.theta_end_deg - sc.theta_start_deg
+        while (th := (st := m.status).theta_deg) < end - 1e-3:
+            ctx.data.sweep_from_deg = th  # a pause from here on resumes here
+            speed = sc.sweep_speed_deg_s * c.slow
+            speed = min(speed, max((end - th) / 0.2, 0.05))  # ease into the end point
+            r_p, psi_p, dpsi, dr = path.at(th)
+            v_psi = dpsi * speed + 8.0 * (psi_p - st.psi_deg)
+            v_r = c.controller.update(c.force_n, sc.control_period_s, dr * speed)
+            m.velocity(theta=speed, psi=v_psi, r=v_r)
+            c.period(in_contact=True)
+            self._frames(ctx)
+            ctx.progress(f"sweeping θ = {th:.1f}°", 0.25 + 0.7 * (th - sc.theta_start_deg) / span,
+                         (end - th) / speed)
+            self._pause_if_moved(ctx)
+        m.velocity(theta=0.0, psi=0.0, r=0.0)
+        m.stop()
+        self._frames(ctx)
+
+    def _stepwise(self, ctx: StepContext) -> None:
+        """The paper's sequence: step θ by 0.5°, set ψ normal, then settle the force on r."""
+        c, sc, m, path = ctx.control, ctx.cfg.scan, ctx.devs.motion, ctx.data.path
+        span = sc.theta_end_deg - sc.theta_start_deg
+        for th in path.theta_deg[path.theta_deg >= ctx.data.sweep_from_deg - 1e-9]:
+            ctx.data.sweep_from_deg = float(th)  # a pause redoes this point
+            r_p, psi_p, _, _ = path.at(th)
+            st = m.status
+            # r follows the arc's change over the step, so the indentation (and the force)
+            # barely changes while θ moves; the force loop then trims what is left
+            r_was, _, _, _ = path.at(st.theta_deg)
+            m.velocity(r=0.0)
+            m.move(theta=float(th), r=st.r_mm + (r_p - r_was))
+            c.wait_motion(10, f"stepping to θ = {th:.1f}°",
+                          0.25 + 0.7 * (th - sc.theta_start_deg) / span)
+            m.move(psi=psi_p)
+            c.wait_motion(10, f"normal at θ = {th:.1f}°", 0.25)
+            settle(ctx, timeout_s=3.0)
+            self._frames(ctx)
+            self._pause_if_moved(ctx)
+        m.velocity(r=0.0)
+
+    def _frames(self, ctx: StepContext) -> None:
+        """Record every ultrasound frame with the pose and force nearest its timestamp."""
+        hist = list(ctx.control.history)
+        if not hist:
+            return
+        times = np.array([h[0] for h in hist])
+        limit = 2 * ctx.cfg.scan.control_period_s + FRAME_MATCH_S
+        for f in ctx.devs.ultrasound.frames():
+            k = int(np.argmin(np.abs(times - f.timestamp_s)))
+            if abs(times[k] - f.timestamp_s) > limit:
+                ctx.warn(f"frame at t = {f.timestamp_s:.2f} s has no pose within "
+                         f"{limit * 1000:.0f} ms: not recorded")
+                continue
+            _, th, psi, r, force = hist[k]
+            self.frame_index += 1
+            ctx.emit(R.FrameRecord(f.timestamp_s, self.frame_index, th, psi, r, force, f.image,
+                                   f.spacing_mm, f.truth))

@@ -1,0 +1,164 @@
+"""The body of the scan process: devices, engine and session writer, far from the window's GIL.
+
+Records go to the window in batches from a sender thread, so the control loop never waits on
+the pipe; commands come back on the same pipe. If the window goes away (the pipe closes) the
+scan is aborted, which retracts the probe and closes the session. A window that stops sending
+its heartbeat while the probe is near the skin makes the scan pause (lift off).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sarco_gui import records as R
+from sarco_gui.records import Command, State
+from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
+
+__all__ = ["DISPLAY_CLOUD_POINTS", "for_display", "scan_child"]
+
+# Records the display may skip when the window falls behind (the session has them all).
+DROPPABLE = (R.TelemetryRecord, R.FrameRecord, R.ProgressRecord)
+PAUSABLE = (State.APPROACH, State.SWEEP)  # the probe near or on the skin: the watchdog pauses
+BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
+DISPLAY_CLOUD_POINTS = 8_000  # the window shows at most this many points of each cloud
+SEND_PERIOD_S = 0.05
+
+
+def for_display(rec: R.Record) -> R.Record:
+    """The record as the window needs it: a captured cloud (921 600 camera pixels, most of them
+    invalid) thinned to its valid points, evenly spread, at most ``DISPLAY_CLOUD_POINTS``.
+    The session writer always gets the full record."""
+    if not isinstance(rec, R.CloudRecord):
+        return rec
+    pts = rec.points_mm.reshape(-1, 3)
+    valid = np.flatnonzero(pts[:, 2] > 0)
+    if len(valid) > DISPLAY_CLOUD_POINTS:
+        valid = valid[np.linspace(0, len(valid) - 1, DISPLAY_CLOUD_POINTS).astype(np.int64)]
+    return dataclasses.replace(rec, points_mm=np.ascontiguousarray(pts[valid]))
+
+
+class _ToWindow:
+    """The window's subscriber in the scan process: a deque a sender thread empties."""
+
+    def __init__(self, conn) -> None:
+        self.conn = conn
+        self.out: collections.deque = collections.deque()
+        self.wake = threading.Event()
+        self.done = threading.Event()
+        self.dropped = 0
+        self.thread = threading.Thread(target=self._send_loop, name="scan-sender", daemon=True)
+
+    def __call__(self, rec: R.Record) -> None:
+        if len(self.out) > BACKLOG and isinstance(rec, DROPPABLE):
+            self.dropped += 1
+            return
+        self.out.append(for_display(rec))
+        self.wake.set()
+
+    def _send_loop(self) -> None:
+        while True:
+            self.wake.wait(SEND_PERIOD_S)
+            self.wake.clear()
+            batch = []
+            while self.out:
+                batch.append(self.out.popleft())
+            if batch:
+                try:
+                    self.conn.send(Records(batch))
+                except OSError:  # the window is gone; the command thread aborts the scan
+                    return
+            if self.done.is_set() and not self.out:
+                return
+
+    def finish(self) -> None:
+        self.done.set()
+        self.wake.set()
+        if self.thread.is_alive():
+            self.thread.join(10)
+
+
+def _listen(conn, engine, heard: list) -> None:
+    """Commands from the window; a closed pipe (window closed or crashed) aborts the scan."""
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            engine.abort()
+            return
+        if not isinstance(msg, CommandMessage):
+            continue  # nothing else is sent this way
+        if msg.command == Command.ALIVE:
+            heard[0] = time.monotonic()
+        else:
+            engine.command(msg.command)
+
+
+def _window_watchdog(engine, heard: list, limit_s: float, done: threading.Event) -> None:
+    """A window that stops answering cannot take an emergency stop from its button: lift the
+    probe off (pause) while it is silent in contact; the operator resumes."""
+    tripped = False
+    while not done.wait(0.1):
+        if heard[0] is None:
+            continue
+        silent = time.monotonic() - heard[0]
+        if silent < limit_s:
+            tripped = False
+        elif not tripped and engine.state in PAUSABLE:
+            tripped = True
+            engine.pause(f"the window did not respond for {silent:.1f} s: probe lifted off; "
+                         "press Resume when it answers again")
+
+
+def scan_child(conn, config, folder: Path, speed, subject: str, operator: str) -> None:
+    """The scan process's main function (started with ``spawn``)."""
+    from sarco_gui.devices.factory import open_devices  # noqa: PLC0415 - heavy, child only
+    from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
+    from sarco_gui.errors import SarcoError  # noqa: PLC0415
+    from sarco_gui.store.session import SessionWriter  # noqa: PLC0415
+
+    if speed is None:  # "as fast as the machine allows": but never at the window's expense
+        os.nice(10)
+    try:
+        devs = open_devices(config.devices, speed=speed, hand_eye=config.hand_eye)
+    except SarcoError as exc:
+        folder.rmdir()  # nothing was recorded
+        conn.send(OpenFailed(str(exc)))
+        conn.close()
+        return
+    window = _ToWindow(conn)
+    try:
+        writer = SessionWriter(folder, hand_eye=config.hand_eye)
+        engine = ScanEngine(devs, config, subject=subject, operator=operator)
+        engine.interactive = True
+        engine.subscribe(writer, critical=True)
+        engine.subscribe(window)
+        heard = [None]  # when the window last said it was alive (None: it never did)
+        threading.Thread(target=_listen, args=(conn, engine, heard), name="scan-commands",
+                         daemon=True).start()
+        threading.Thread(target=_window_watchdog, name="scan-window-watchdog", daemon=True,
+                         args=(engine, heard, config.scan.window_timeout_s, window.done)).start()
+        window.thread.start()
+        try:
+            engine.run()
+        finally:
+            writer.close()
+    except Exception as exc:  # the scan could not start (or its files not close): say why
+        try:
+            conn.send(Failed(f"{type(exc).__name__}: {exc}"))
+        except OSError:
+            pass
+        raise
+    finally:
+        devs.close()
+        window.finish()
+        try:
+            conn.send(Ended(window.dropped))
+        except OSError:
+            pass

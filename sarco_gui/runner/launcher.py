@@ -1,0 +1,115 @@
+"""The window's side of the scan process (Qt-free)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+from pathlib import Path
+
+from sarco_gui import records as R
+from sarco_gui.records import Command, Outcome, State
+from sarco_gui.runner.child import scan_child
+from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
+
+__all__ = ["ScanLauncher"]
+
+
+class ScanLauncher:
+    """Runs one scan for the GUI in a child process (the devices, their twins, the engine and the
+    session writer), so neither the serial threads nor the simulated world compete with the
+    window for Python's GIL; forwards the operator's commands and delivers the records to the
+    subscribers from a reader thread in this process.
+
+    A closed or crashed window closes the pipe, and the child then aborts the scan (retract,
+    close the session). ``state`` is the engine's state as last reported, ahead of the window.
+    """
+
+    def __init__(self, config, sessions_dir: Path, *, speed: float | None = 1.0,
+                 subject: str = "anonymous", operator: str = "", subscribers=()) -> None:
+        self.config, self.sessions_dir, self.speed = config, Path(sessions_dir), speed
+        self.subject, self.operator = subject, operator
+        self.subscribers = list(subscribers)
+        self.folder: Path | None = None
+        self.error: str | None = None
+        self.state = State.IDLE
+        self.dropped = 0  # display records the child skipped under a backlog (known at the end)
+        self.dropped_reported = False
+        self._conn = None
+        self._proc = None
+        self._thread = threading.Thread(target=self._read, name="scan", daemon=True)
+
+    def start(self) -> None:
+        from sarco_gui.store.session import new_session_dir  # noqa: PLC0415
+
+        ctx = mp.get_context("spawn")  # never fork a process that runs Qt
+        self.folder = new_session_dir(self.sessions_dir, self.subject)
+        self._conn, child = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(target=scan_child, name="sarco-scan",
+                                 args=(child, self.config, self.folder, self.speed,
+                                       self.subject, self.operator))
+        self._proc.start()
+        child.close()
+        self._thread.start()
+
+    def _deliver(self, rec: R.Record) -> None:
+        if isinstance(rec, R.StateChanged):
+            self.state = State(rec.new)
+        for s in self.subscribers:
+            s(rec)
+
+    def _read(self) -> None:
+        closed = False
+        try:
+            while True:
+                try:
+                    msg = self._conn.recv()
+                except (EOFError, OSError, TypeError, ValueError):  # closed (TypeError: by
+                    break  # another thread of this process, mid-read)
+                if isinstance(msg, Records):
+                    for rec in msg.batch:
+                        closed = closed or isinstance(rec, R.SessionClosed)
+                        self._deliver(rec)
+                elif isinstance(msg, OpenFailed):  # nothing recorded: the devices did not open
+                    self.error = msg.message
+                    self.folder = None
+                elif isinstance(msg, Failed):
+                    self.error = msg.message
+                elif isinstance(msg, Ended):
+                    self.dropped = msg.dropped
+                    break
+        finally:
+            self._proc.join(30)
+            if not closed:  # never opened, or the scan process died: say so, never hang
+                why = self.error or (f"the scan process ended unexpectedly (exit code "
+                                     f"{self._proc.exitcode})")
+                self._deliver(R.SessionClosed(0.0, Outcome.FAULT, why))
+
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def wait(self, timeout: float | None = None) -> None:
+        self._thread.join(timeout)
+
+    def send(self, command: Command) -> None:
+        if self._conn is not None and self.running():
+            try:
+                self._conn.send(CommandMessage(Command(command)))
+            except OSError:
+                pass
+
+    def pause(self) -> None:
+        self.send(Command.PAUSE)
+
+    def heartbeat(self) -> None:
+        """The window is alive (its GUI thread calls this on a timer): the scan process lifts
+        the probe off if these stop coming while the probe is on the skin."""
+        self.send(Command.ALIVE)
+
+    def resume(self) -> None:
+        self.send(Command.RESUME)
+
+    def abort(self) -> None:
+        self.send(Command.ABORT)
+
+    def emergency_stop(self) -> None:
+        self.send(Command.EMERGENCY_STOP)

@@ -1,0 +1,43 @@
+"""What crosses the pipe between the window's process and the scan process.
+
+Child → window: :class:`Records` (a batch of display records), :class:`OpenFailed` (the devices
+did not open: nothing was recorded), :class:`Failed` (the scan could not start or its files
+not close), :class:`Ended` (the child's last message). Window → child: :class:`CommandMessage`.
+All are frozen dataclasses (they pickle across the pipe); anything else is a protocol error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sarco_gui.records import Command, Record
+
+__all__ = ["CommandMessage", "Ended", "Failed", "OpenFailed", "Records", "ToWindow"]
+
+
+@dataclass(frozen=True)
+class Records:
+    batch: list[Record]
+
+
+@dataclass(frozen=True)
+class OpenFailed:
+    message: str
+
+
+@dataclass(frozen=True)
+class Failed:
+    message: str
+
+
+@dataclass(frozen=True)
+class Ended:
+    dropped: int  # display records skipped under a backlog (the session has them all)
+
+
+@dataclass(frozen=True)
+class CommandMessage:
+    command: Command
+
+
+ToWindow = Records | OpenFailed | Failed | Ended
