@@ -385,8 +385,24 @@ def _log_file() -> Path:
     return d / "sarco.log"
 
 
+def _log_to_file() -> None:
+    """Warnings and tracebacks go to the log file, never to the user's terminal (the command's
+    own output says what happened); the CLI's error line points at the file when it helps."""
+    root = logging.getLogger()
+    if root.handlers:  # configured by the caller (a test, an embedding program)
+        return
+    try:
+        handler: logging.Handler = logging.FileHandler(_log_file(), encoding="utf-8")
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    except OSError:
+        handler = logging.NullHandler()
+    root.addHandler(handler)
+    root.setLevel(logging.INFO)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _log_to_file()
     try:
         return args.func(args)
     except SarcoError as exc:
@@ -401,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback to users
         try:
             path = _log_file()
-            logging.basicConfig(filename=path, level=logging.INFO)
+            logging.basicConfig(filename=path, level=logging.INFO)  # if no handler yet
             log.exception("unexpected error in %s", argv if argv is not None else sys.argv)
             hint = f" (details in {path})"
         except OSError:

@@ -180,9 +180,13 @@ class ScanEngine:
         except DeviceError as exc:
             with self.estop_lock:  # an e-stop in flight (its command sent, not yet flagged)
                 estop = self._estop.is_set()
+            st = self.devs.motion.status
             if estop:  # a command refused, or a fault seen, because the axes were just stopped
                 self._stop(Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP,
                                    "emergency stop pressed"))
+            elif st is not None and st.flag("estop"):  # the controller's own e-stop input,
+                self._stop(Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP,  # seen first as a
+                                   "emergency stop (controller input)"))  # refused command
             else:
                 self._stop(Stopped(Outcome.FAULT, FaultKind.DEVICE, str(exc), exc.device))
         except SarcoError as exc:
