@@ -70,16 +70,18 @@ class Subject:
 
 
 class InstantMotion:
-    """Moves arrive at once; velocity set-points integrate over ``sleep`` and lapse after
-    100 ms, like the controller's."""
+    """No dynamics: moves go at each axis's top speed with no acceleration or servo lag
+    (``instant=True``: they arrive at once); velocity set-points integrate over ``sleep`` and
+    lapse after 100 ms, like the controller's. A stop or a new velocity cuts a move short."""
 
     kind = DeviceKind.MOTION
     port = "memory"
     firmware = "instant fake"
 
-    def __init__(self, clock: FakeClock) -> None:
-        self.clock = clock
+    def __init__(self, clock: FakeClock, instant: bool = False) -> None:
+        self.clock, self.instant = clock, instant
         self.pos = dict(HOME)
+        self.target: dict[str, float] = {}  # moves under way
         self.vel = {a: 0.0 for a in HOME}
         self.vel_until = 0.0
         self.enabled = self.homed = self.estop = False
@@ -92,7 +94,14 @@ class InstantMotion:
         clock.steppers.append(self._step)
 
     def _step(self, t: float, dt: float) -> None:
-        if not self.enabled or t > self.vel_until + 1e-9:
+        if not self.enabled:
+            return
+        for a, goal in list(self.target.items()):
+            step = self.specs[a].v_max * dt
+            self.pos[a] += max(-step, min(step, goal - self.pos[a]))
+            if abs(goal - self.pos[a]) < 1e-9:
+                del self.target[a]
+        if t > self.vel_until + 1e-9:
             return
         for a, v in self.vel.items():
             if a in self.stalled and v:
@@ -104,6 +113,7 @@ class InstantMotion:
     def _trip(self, code: str) -> None:
         self.fault, self.enabled = code, False
         self.vel = {a: 0.0 for a in self.vel}
+        self.target.clear()
 
     def _command(self, name: str, **values: float) -> None:
         if self.silent:
@@ -139,7 +149,7 @@ class InstantMotion:
     def home(self) -> None:
         self._command("HOME")
         self._ready("HOME")
-        self.pos.update(HOME)
+        self.target.update(HOME)
         self.homed = True
 
     def move(self, **targets: float) -> None:
@@ -149,18 +159,24 @@ class InstantMotion:
             if a in self.stalled:
                 self._trip(f"FOLLOWING_{a.upper()}")
                 return
-            self.pos[a] = float(v)
+            if self.instant:
+                self.pos[a] = float(v)
+            else:
+                self.target[a] = float(v)
         self.vel = {a: 0.0 for a in self.vel}
 
     def velocity(self, **velocities: float) -> None:
         self._command("VEL", **velocities)
         self._ready("VEL")
+        for a in velocities:
+            self.target.pop(a, None)
         self.vel.update({a: float(v) for a, v in velocities.items()})
         self.vel_until = self.clock.now() + 0.1
 
     def stop(self) -> None:
         self._command("STOP")
         self.vel = {a: 0.0 for a in self.vel}
+        self.target.clear()
 
     def emergency_stop(self) -> None:
         self._command("ESTOP")
@@ -185,8 +201,9 @@ class InstantMotion:
 
     @property
     def status(self) -> Status:
-        p, moving = self.pos, self.enabled and self.clock.now() <= self.vel_until and any(
-            abs(v) > 1e-9 for v in self.vel.values())
+        p = self.pos
+        moving = self.enabled and (bool(self.target) or (
+            self.clock.now() <= self.vel_until and any(abs(v) > 1e-9 for v in self.vel.values())))
         flags = 0
         for name, on in (("enabled", self.enabled), ("homed", self.homed), ("moving", moving),
                          ("fault", self.fault != "NONE"), ("estop", self.estop)):

@@ -1,5 +1,6 @@
-"""The layering of docs/architecture.md, checked: nothing outside sarco_gui/gui imports Qt, and
-the geometry core needs numpy and scipy only."""
+"""The layering of docs/architecture.md, checked: the import-linter contracts (nothing outside
+sarco_gui/gui imports Qt, the geometry core needs numpy and scipy only, the layers top to bottom,
+the engine never imports the twins), and independent AST checks of the same rules."""
 
 import ast
 import subprocess
@@ -24,7 +25,28 @@ def test_import_linter_contracts_are_kept():
     r = subprocess.run([str(exe), "--no-cache"], cwd=PKG.parent, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "2 kept, 0 broken" in r.stdout
+    assert "0 broken" in r.stdout
+    for name in ("Only sarco_gui.gui imports Qt", "The geometry core needs numpy and scipy only",
+                 "Layers, top to bottom", "The engine talks to devices, never to their twins"):
+        assert any(line.startswith(name) and line.endswith("KEPT")
+                   for line in r.stdout.splitlines()), name
+
+
+def _modules_importing(folder: str, prefix: str) -> list[str]:
+    return [f"{f.relative_to(PKG)}: {m}" for f in (PKG / folder).rglob("*.py")
+            for m in _imports(f) if m == prefix or m.startswith(prefix + ".")]
+
+
+def test_store_never_imports_the_engine_nor_the_engine_the_twins():
+    assert _modules_importing("store", "sarco_gui.engine") == []
+    assert _modules_importing("engine", "sarco_gui.devices.sim") == []
+    rec = [m for m in _imports(PKG / "records.py") if m.startswith("sarco_gui.")]
+    assert rec == ["sarco_gui.vocabulary"]  # the bottom layer
+
+
+def test_no_step_imports_the_engine():
+    """Steps get a narrow context: neither the engine module nor a lazy import of it."""
+    assert _modules_importing("engine/steps", "sarco_gui.engine.engine") == []
 
 
 def test_no_qt_outside_gui_by_ast():

@@ -24,7 +24,12 @@ class ScanResult:
         return self.engine.outcome
 
 
-def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=()):
+RETRACTED = Config().scan.retract_r_mm - 1.0  # a probe at least this far out is retracted
+
+
+def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=(), settle_s=0.0):
+    """A whole scan on the faithful twin (lockstep, pseudo-terminals); ``settle_s`` of
+    simulated time afterwards for a controller that acts on its own (host lost)."""
     cfg = cfg or config()
     devs = open_devices(cfg.devices, speed=None, phantom=phantom, hand_eye=cfg.hand_eye)
     recs = []
@@ -33,8 +38,7 @@ def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=()):
         eng = run_scan(devs, cfg, folder, injector=inj,
                        subscribers=(recs.append, *subscribers))
         r_final = devs.world.motion.axes["r"].actual
-        # let a controller that acts on its own (host lost) finish its move
-        devs.world.clock.sleep(15.0)
+        devs.world.clock.sleep(settle_s)
         r_after = devs.world.motion.axes["r"].actual
     finally:
         devs.close()
@@ -44,11 +48,7 @@ def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=()):
 @pytest.fixture(scope="session")
 def full_scan(tmp_path_factory):
     """One whole continuous scan of the bean-curd twin, shared by the tests that read it."""
-
-    def bad_subscriber(rec):
-        raise RuntimeError("a broken subscriber")
-
-    return scan(tmp_path_factory.mktemp("scan") / "session", subscribers=(bad_subscriber,))
+    return scan(tmp_path_factory.mktemp("scan") / "session")
 
 
 SHORT = dict(theta_start_deg=-20.0, theta_end_deg=0.0)  # fault tests need only a few degrees

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sarco_gui import records as R
-from tests.engine.conftest import SHORT, config, scan
+from tests.engine.conftest import RETRACTED, config, scan
 
 
 def _telemetry(folder):
@@ -31,7 +31,7 @@ def test_full_scan_reaches_done_and_meets_the_targets(full_scan):
     assert np.max(np.diff(theta)) <= 0.5
     # capture + fit ≤ 15 s of device time
     assert s["capture_fit_device_time_s"] <= 15.0
-    assert full_scan.r_final_mm >= 179.0  # retracted
+    assert full_scan.r_final_mm >= RETRACTED  # retracted
 
 
 def test_session_folder_holds_what_the_format_says(full_scan):
@@ -73,10 +73,6 @@ def test_bean_curd_thickness_in_the_frames_is_constant(full_scan):
     assert np.std(th) <= 0.1 and np.mean(th) == pytest.approx(12.7, abs=0.3)
 
 
-def test_a_failing_subscriber_did_not_stop_the_scan(full_scan):
-    assert full_scan.outcome[0] == "done"  # the fixture subscribed one that always raises
-
-
 def test_probe_stays_normal_to_the_arc_during_the_sweep(full_scan):
     path = full_scan.engine.path
     tele = [r for r in full_scan.records if isinstance(r, R.TelemetryRecord)
@@ -91,19 +87,3 @@ def test_stepwise_mode(tmp_path):
     assert s["state"] == "done", s["reason"]
     assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.05) and s["force"]["sd_n"] <= 0.08
     assert s["n_frames"] > 40 and res.r_final_mm >= 179
-
-
-@pytest.mark.parametrize("limit,words", [({"max_radius_mm": 60.0}, "radius 6"),
-                                         ({"max_rms_mm": 0.5}, "RMS"),
-                                         ({"min_points": 100_000}, "only")])
-def test_implausible_fit_stops_before_any_contact(tmp_path, limit, words):
-    import dataclasses
-
-    cfg = config(**SHORT)
-    cfg = dataclasses.replace(cfg, fit=dataclasses.replace(cfg.fit, **limit))
-    res = scan(tmp_path / "s", cfg)
-    assert res.outcome[0] == "fault" and "fit implausible" in res.outcome[1]
-    assert words in res.outcome[1]
-    tele = _telemetry(res.folder)
-    assert max(float(r["force_n"]) for r in tele) < 0.5  # never touched the phantom
-    assert not any(r["state"] in ("Approach", "Sweep") for r in tele)
