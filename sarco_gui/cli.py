@@ -93,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     scan.add_argument("--fault", choices=FAULT_CHOICES, default=None,
                       help="inject a simulated fault where it matters, to rehearse a safety "
                            "path")
+    scan.add_argument("--reuse-fit", type=Path, default=None, metavar="SESSION",
+                      help="sweep the arcs fitted in an earlier SESSION of the same subject in "
+                           "the same position, without capturing again")
     scan.add_argument("--json", action="store_true", help="print the summary as JSON")
     scan.set_defaults(func=cmd_scan)
 
@@ -269,7 +272,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
     from sarco_gui.cloudtools import preload  # noqa: PLC0415
     from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
     from sarco_gui.devices.sim.faults import FaultInjector  # noqa: PLC0415
-    from sarco_gui.runner import run_scan  # noqa: PLC0415
+    from sarco_gui.runner import reuse_fit, run_scan  # noqa: PLC0415
     from sarco_gui.store.summary import format_summary, summarize  # noqa: PLC0415
 
     cfg, speed = _config_and_devices(args)
@@ -279,13 +282,14 @@ def cmd_scan(args: argparse.Namespace) -> int:
         raise _UsageError(f"{args.out}: the session folder exists and is not empty")
     if args.fault and not cfg.devices.any_simulated:
         raise _UsageError("--fault needs the simulated device (--sim)")
+    procedure = reuse_fit(args.reuse_fit, cfg) if args.reuse_fit else None
     progress = _progress_printer(not args.json)
     preload()
     devs = open_devices(cfg.devices, speed=speed, phantom=args.phantom, hand_eye=cfg.hand_eye)
     try:
         injector = FaultInjector(devs.world, args.fault) if args.fault else None
         engine = run_scan(devs, cfg, args.out, subject=args.subject, operator=args.operator,
-                          progress=progress, injector=injector)
+                          progress=progress, injector=injector, procedure=procedure)
     finally:
         devs.close()
     if sys.stderr.isatty() and not args.json:

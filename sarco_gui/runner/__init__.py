@@ -6,7 +6,7 @@ talks to it only in :mod:`messages`. See docs/architecture.md for why the scan h
 process.
 """
 
-from sarco_gui.runner.headless import run_scan
+from sarco_gui.runner.headless import reuse_fit, run_scan
 from sarco_gui.runner.launcher import ScanLauncher
 
-__all__ = ["ScanLauncher", "run_scan"]
+__all__ = ["ScanLauncher", "reuse_fit", "run_scan"]

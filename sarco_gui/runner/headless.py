@@ -7,11 +7,16 @@ from pathlib import Path
 
 from sarco_gui import records as R
 from sarco_gui.config import Config
+from sarco_gui.core.fitting import fit_arcs
 from sarco_gui.devices.factory import DeviceSet
 from sarco_gui.engine.engine import ScanEngine
+from sarco_gui.engine.procedures import scan_with_fit
+from sarco_gui.engine.steps import Step
+from sarco_gui.errors import SessionFormatError
+from sarco_gui.store.catalog import open_session
 from sarco_gui.store.session import SessionWriter
 
-__all__ = ["run_scan"]
+__all__ = ["reuse_fit", "run_scan"]
 
 
 def run_scan(devs: DeviceSet, cfg: Config, out: Path, *, subject: str = "anonymous",
@@ -37,3 +42,22 @@ def run_scan(devs: DeviceSet, cfg: Config, out: Path, *, subject: str = "anonymo
     finally:
         writer.close()
     return engine
+
+
+def reuse_fit(session: Path, cfg: Config) -> list[Step]:
+    """The procedure that sweeps the arcs of an earlier session of the same subject in the same
+    position, without capturing again: its scan-plane points fitted with ``cfg.fit``.
+
+    Raises
+    ------
+    SessionFormatError
+        The session has no readable scan-plane points (``clouds/scan_plane_xy.npy``).
+    """
+    pts = open_session(session).scan_plane_points()
+    if pts is None:
+        raise SessionFormatError(f"{session}: no scan-plane points to reuse "
+                                 "(clouds/scan_plane_xy.npy is missing or damaged)")
+    f = cfg.fit
+    fit = fit_arcs(pts, n_arcs=f.n_arcs, robust=f.robust, method=f.method,
+                   outlier_sigma=f.outlier_sigma)
+    return scan_with_fit(fit, pts)

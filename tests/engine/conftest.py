@@ -5,7 +5,7 @@ import pytest
 from sarco_gui.config import Config
 from sarco_gui.devices.factory import open_devices
 from sarco_gui.devices.sim.faults import FaultInjector
-from sarco_gui.runner import run_scan
+from sarco_gui.runner import reuse_fit, run_scan
 from sarco_gui.store.summary import summarize
 
 
@@ -27,15 +27,16 @@ class ScanResult:
 RETRACTED = Config().scan.retract_r_mm - 1.0  # a probe at least this far out is retracted
 
 
-def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=(), settle_s=0.0):
-    """A whole scan on the faithful twin (lockstep, pseudo-terminals); ``settle_s`` of
-    simulated time afterwards for a controller that acts on its own (host lost)."""
+def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=(), settle_s=0.0,
+         procedure=None):
+    """A scan on the faithful twin (lockstep, pseudo-terminals); ``settle_s`` of simulated
+    time afterwards for a controller that acts on its own (host lost)."""
     cfg = cfg or config()
     devs = open_devices(cfg.devices, speed=None, phantom=phantom, hand_eye=cfg.hand_eye)
     recs = []
     try:
         inj = FaultInjector(devs.world, fault, after_s=3.0) if fault else None
-        eng = run_scan(devs, cfg, folder, injector=inj,
+        eng = run_scan(devs, cfg, folder, injector=inj, procedure=procedure,
                        subscribers=(recs.append, *subscribers))
         r_final = devs.world.motion.axes["r"].actual
         devs.world.clock.sleep(settle_s)
@@ -52,3 +53,10 @@ def full_scan(tmp_path_factory):
 
 
 SHORT = dict(theta_start_deg=-20.0, theta_end_deg=0.0)  # fault tests need only a few degrees
+
+
+@pytest.fixture(scope="session")
+def bean_curd_rescan(scanned_session):
+    """The procedure that sweeps the bean-curd twin with the arcs fitted in ``scanned_session``
+    (same phantom, same position): the fault tests start at the approach, not the capture."""
+    return lambda cfg: reuse_fit(scanned_session, cfg)

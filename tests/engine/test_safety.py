@@ -23,8 +23,9 @@ CASES = [
 
 
 @pytest.mark.parametrize("fault,outcome,words,kind", CASES, ids=[c[0] for c in CASES])
-def test_fault_reaction(tmp_path, fault, outcome, words, kind):
-    res = scan(tmp_path / "s", config(**SHORT), fault=fault)
+def test_fault_reaction(tmp_path, bean_curd_rescan, fault, outcome, words, kind):
+    cfg = config(**SHORT)
+    res = scan(tmp_path / "s", cfg, fault=fault, procedure=bean_curd_rescan(cfg))
     state, reason = res.outcome
     assert state == outcome and words in reason, reason
     assert res.r_final_mm >= RETRACTED, "the probe must end retracted"
@@ -35,17 +36,20 @@ def test_fault_reaction(tmp_path, fault, outcome, words, kind):
     assert max(t.force_n for t in tele) < 10.0 or fault == "force-spike"
 
 
-def test_force_spike_retracts_within_a_control_period(tmp_path):
-    res = scan(tmp_path / "s", config(**SHORT), fault="force-spike")
+def test_force_spike_retracts_within_a_control_period(tmp_path, bean_curd_rescan):
+    cfg = config(**SHORT)
+    res = scan(tmp_path / "s", cfg, fault="force-spike", procedure=bean_curd_rescan(cfg))
     tele = [r for r in res.records if isinstance(r, R.TelemetryRecord)]
     k = next(i for i, t in enumerate(tele) if t.force_n > 10.0)
     # the next samples already show r moving away from the skin
     assert tele[k + 5].r_mm > tele[k].r_mm
 
 
-def test_serial_unplug_is_caught_and_the_controller_retracts_itself(tmp_path):
+def test_serial_unplug_is_caught_and_the_controller_retracts_itself(tmp_path, bean_curd_rescan):
     # the controller's own host watchdog needs a few seconds after the host gave up
-    res = scan(tmp_path / "s", config(**SHORT), fault="serial-unplug", settle_s=15.0)
+    cfg = config(**SHORT)
+    res = scan(tmp_path / "s", cfg, fault="serial-unplug", settle_s=15.0,
+               procedure=bean_curd_rescan(cfg))
     state, reason = res.outcome
     # caught by the status watchdog or by a command going unanswered, whichever comes first
     assert state == "fault" and ("no data from the motion controller" in reason
@@ -54,9 +58,9 @@ def test_serial_unplug_is_caught_and_the_controller_retracts_itself(tmp_path):
     assert res.r_final_mm >= RETRACTED  # ... but the controller's host watchdog took the probe off
 
 
-def test_soft_force_limit_warns_and_slows_the_sweep(tmp_path):
-    res = scan(tmp_path / "s", config(theta_start_deg=-10.0, theta_end_deg=0.0,
-                                      force_soft_limit_n=2.55))
+def test_soft_force_limit_warns_and_slows_the_sweep(tmp_path, bean_curd_rescan):
+    cfg = config(theta_start_deg=-10.0, theta_end_deg=0.0, force_soft_limit_n=2.55)
+    res = scan(tmp_path / "s", cfg, procedure=bean_curd_rescan(cfg))
     assert res.outcome[0] == "done"
     warnings = [r.message for r in res.records if isinstance(r, R.WarningRecord)]
     assert any("soft limit" in w and "slowing down" in w for w in warnings)
@@ -65,7 +69,8 @@ def test_soft_force_limit_warns_and_slows_the_sweep(tmp_path):
 
 
 @pytest.mark.parametrize("slow", ["before-sending", "after-sending"])
-def test_emergency_stop_from_another_thread_with_a_slow_stop_command(tmp_path, slow):
+def test_emergency_stop_from_another_thread_with_a_slow_stop_command(tmp_path, slow,
+                                                                     bean_curd_rescan):
     """The operator's stop reaches the drives before the worker resets them for the retract,
     and a fault the worker sees because of it counts as the e-stop, however slowly the stop
     command travels or is acknowledged (the races that once ended an e-stop as a fault)."""
@@ -75,7 +80,7 @@ def test_emergency_stop_from_another_thread_with_a_slow_stop_command(tmp_path, s
     cfg = config(**SHORT)
     devs = open_devices(cfg.devices, speed=None)
     try:
-        eng = ScanEngine(devs, cfg)
+        eng = ScanEngine(devs, cfg, procedure=bean_curd_rescan(cfg))
         eng.interactive = True
         in_sweep = threading.Event()
         eng.subscribe(lambda rec: isinstance(rec, R.StateChanged) and rec.new == "Sweep"
