@@ -120,3 +120,23 @@ def test_summary_of_telemetry_without_a_force_column_is_valid_json(tmp_path):
     assert s["force"] == {"mean_n": None, "sd_n": None, "max_n": None}
     assert any("no column force_n" in p for p in s["problems"])
     json.loads(json.dumps(s, allow_nan=False))  # what --json prints is valid JSON
+
+
+def test_scan_reusing_an_earlier_fit_skips_the_capture(tmp_path, capsys, scanned_session):
+    folder = tmp_path / "s"
+    rc = main(["scan", "--sim", "--config", str(_short_config(tmp_path)), "--reuse-fit",
+               str(scanned_session), "--out", str(folder), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["state"] == "done" and s["n_frames"] > 20
+    meta = json.loads((folder / "session.json").read_text())
+    assert "Capture" not in [t["to"] for t in meta["transitions"]]
+    assert "UseFit" in meta["procedure"] and meta["fit"]["recorded"] is True
+
+
+def test_reusing_the_fit_of_a_session_without_points_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "session.json").write_text('{"state": "done"}')
+    rc = main(["scan", "--sim", "--reuse-fit", str(tmp_path / "old"), "--out",
+               str(tmp_path / "s")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no scan-plane points to reuse" in err and err.count("\n") == 1
