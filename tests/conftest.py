@@ -11,6 +11,8 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 _home = tempfile.mkdtemp(prefix="sarco-test-home-")
 os.environ["XDG_CONFIG_HOME"] = os.path.join(_home, "config")
 os.environ["XDG_DATA_HOME"] = os.path.join(_home, "data")
+os.environ["XDG_STATE_HOME"] = os.path.join(_home, "state")  # the CLI's log file
+os.environ["XDG_CACHE_HOME"] = os.path.join(_home, "cache")
 
 
 @pytest.fixture(scope="session")

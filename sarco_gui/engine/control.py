@@ -158,8 +158,13 @@ class Control:
                 m.reset()
                 m.enable()
 
+        retracted = self.ctx.cfg.scan.retract_r_mm - 1.0
+        st = m.status
+        if (not after_estop and st is not None and st.r_mm >= retracted
+                and not st.flag("homed")):  # stopped before homing ended: r never moved in
+            return True  # (and a controller refuses every move until it is homed)
         try:
-            if after_estop or (m.status is not None and not m.status.flag("enabled")):
+            if after_estop or (st is not None and not st.flag("enabled")):
                 reenable()
             try:
                 m.velocity(theta=0.0, psi=0.0, r=0.0)
@@ -168,7 +173,7 @@ class Control:
                 reenable()
                 m.velocity(theta=0.0, psi=0.0, r=0.0)
             self.retract(0.97)
-            return m.status is not None and m.status.r_mm >= self.ctx.cfg.scan.retract_r_mm - 1.0
+            return m.status is not None and m.status.r_mm >= retracted
         except DeviceError as exc:
             log.error("retract failed: %s", exc)
             return False

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sarco_gui.records import State
 from sarco_gui.store.catalog import open_session
 
 __all__ = ["format_summary", "summarize"]
@@ -35,7 +36,7 @@ def summarize(folder: str | Path) -> dict:
     state = str(meta.get("state", "unknown"))
     if state == "running":
         state = "interrupted"
-    force = tele["force_n"][tele["state"] == "Sweep"]
+    force = tele["force_n"][tele["state"] == State.SWEEP]
     force = force[np.isfinite(force)]  # a missing column reads as NaN: JSON has no NaN
     t, theta = tele["t_s"][np.isfinite(tele["t_s"])], frames["theta_deg"]
     fit = s.fit or {}
@@ -54,8 +55,8 @@ def summarize(folder: str | Path) -> dict:
         "theta_range_deg": [float(theta.min()), float(theta.max())] if theta.size else None,
         "n_frames": s.n_frames,
         "device_time_s": float(t[-1] - t[0]) if t.size else None,
-        "capture_fit_device_time_s": _span(trans, "Capture", "Plan"),
-        "sweep_device_time_s": _span(trans, "Sweep", "Retract"),
+        "capture_fit_device_time_s": _span(trans, State.CAPTURE, State.PLAN),
+        "sweep_device_time_s": _span(trans, State.SWEEP, State.RETRACT),
         "faults": meta.get("faults", []),
         "warnings": len(meta.get("warnings", [])),
         "problems": list(s.problems),

@@ -69,13 +69,15 @@ def test_summary_of_something_that_is_not_a_session(tmp_path, capsys):
 def test_a_killed_scan_leaves_a_readable_session(tmp_path):
     folder = tmp_path / "killed"
     p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "4", "--out", str(folder)],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:  # wait until it is sweeping and saving frames
             if (folder / "frames.csv").exists() and \
                     (folder / "frames.csv").read_text().count("\n") > 20:
                 break
+            if p.poll() is not None:  # ended by itself before the sweep: say why
+                pytest.fail(f"the scan ended before the sweep: {p.stdout.read()[-500:]}")
             time.sleep(0.5)
         else:
             pytest.fail("the scan never reached the sweep")

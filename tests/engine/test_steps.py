@@ -445,3 +445,14 @@ def test_a_failing_critical_subscriber_is_a_fault_that_retracts(tmp_path):
 def test_the_approach_and_sweep_rule_for_pauses():
     assert Approach.pausable and Approach.checkpoint
     assert Sweep.pausable and not Sweep.checkpoint  # rewinds to the approach before it
+
+
+def test_a_fault_before_homing_says_the_probe_is_retracted_not_that_the_retract_failed(tmp_path):
+    """An unhomed controller refuses every move; a probe that never left its home needs none."""
+    devs = instant_devices()
+    devs.force.silent = True  # no force readings from the start
+    run = Run(tmp_path / "s", devs=devs)
+    state, reason = run.engine.outcome
+    assert state == Outcome.FAULT and "no data from the force sensor" in reason
+    assert reason.endswith("probe retracted") and "RETRACT FAILED" not in reason
+    assert not [c for c in devs.motion.commands if c[0] in ("MOVE", "VEL")]
