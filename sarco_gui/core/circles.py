@@ -51,12 +51,6 @@ _PRATT_N_INV = np.array([[0.0, 0, 0, -0.5], [0, 1, 0, 0], [0, 0, 1, 0], [-0.5, 0
 # operations done on them.
 _BLOCK = 8192
 
-
-def _blocks(n: int):
-    for i in range(0, n, _BLOCK):
-        yield slice(i, min(i + _BLOCK, n))
-
-
 @dataclass(frozen=True)
 class Moments:
     """Moments of points about their centroid (see :func:`centred_moments`)."""
@@ -76,13 +70,15 @@ def centred_moments(xy: np.ndarray) -> Moments:
     """Second to fourth moments of (2, n) points about their centroid, in one blocked pass."""
     n = xy.shape[1]
     mean = xy.sum(axis=1) * (1.0 / n)
-    W = np.empty((3, min(n, _BLOCK)))
-    S = np.zeros((3, 3))
-    for s in _blocks(n):
-        w = W[:, : s.stop - s.start]
-        np.subtract(xy[:, s], mean[:, None], out=w[:2])
+    c = mean[:, None]
+    W = np.empty((3, min(n, _BLOCK)))  # rows D_x, D_y and z = |D|²
+    S = None
+    for i in range(0, n, _BLOCK):
+        m = min(_BLOCK, n - i)
+        w = W if m == W.shape[1] else W[:, :m]
+        np.subtract(xy[:, i : i + m], c, out=w[:2])
         np.einsum("ij,ij->j", w[:2], w[:2], out=w[2])
-        S += w @ w.T
+        S = w @ w.T if S is None else S + w @ w.T
     S *= 1.0 / n
     return Moments(mean, S[:2, :2].copy(), S[:2, 2].copy(), float(S[2, 2]))
 
@@ -96,11 +92,14 @@ def _pratt_newton(m: Moments) -> tuple[float, float, float] | None:
     Returns None when Newton does not settle on a non-negative root (then the caller solves the
     full eigenproblem).
     """
-    # Python floats: a dozen scalar steps cost less than numpy scalar arithmetic would.
-    s2 = m.mean_sq
+    # Python floats throughout (the scaling too): a dozen scalar steps cost less than numpy's
+    # overhead on 2 × 2 arrays would.
+    (cxx, cxy), (_, cyy) = m.cov.tolist()
+    mxz, myz = m.dz.tolist()
+    s2 = cxx + cyy  # m.mean_sq
     s = s2**0.5
-    (cxx, cxy), (_, cyy) = (m.cov / s2).tolist()
-    mxz, myz = (m.dz / (s2 * s)).tolist()
+    cxx, cxy, cyy = cxx / s2, cxy / s2, cyy / s2
+    mxz, myz = mxz / (s2 * s), myz / (s2 * s)
     mzz = m.zz / (s2 * s2)
     det_c = cxx * cyy - cxy * cxy
     eta = 0.0
@@ -191,52 +190,81 @@ def normal_equations(xy: np.ndarray, cx: float, cy: float, r: float, work=None):
     """Cost Σd², JᵀJ and Jᵀd for the residuals d_i = |P_i − (cx, cy)| − r of (2, n) points.
 
     The Jacobian row of d_i with respect to (cx, cy, r) is −(u_i, v_i, 1), where (u_i, v_i) is
-    the unit vector from the centre to P_i; W below holds (u, v, 1) for a block, so JᵀJ = W Wᵀ.
-    ``work`` is an optional buffer from :func:`workspace`, reused across calls. Call it under
+    the unit vector from the centre to P_i; W holds (u, v, 1) for a block, so JᵀJ = W Wᵀ.
+    ``work`` is an optional :func:`workspace` of ``xy``, reused across calls. Call it under
     ``np.errstate(divide="ignore", invalid="ignore")``: a point exactly at the centre raises
     :class:`PointAtCentre` after the pass.
     """
-    n = xy.shape[1]
-    W, rho_buf = workspace(n) if work is None else work
-    c = np.array([[cx], [cy]])
-    JTJ = np.zeros((3, 3))
-    g = np.zeros(3)
-    dd = 0.0
-    for s in _blocks(n):
-        m = s.stop - s.start
-        w, rho = W[:, :m], rho_buf[:m]
-        np.subtract(xy[:, s], c, out=w[:2])
-        np.multiply(w[0], w[0], out=rho)
-        rho += w[1] * w[1]
-        np.sqrt(rho, out=rho)
-        np.divide(w[:2], rho, out=w[:2])
-        rho -= r  # now the residuals d
-        JTJ += w @ w.T
-        g += w @ rho
-        dd += float(rho @ rho)
-    if not math.isfinite(JTJ[0, 0]):  # 0/0 for a point exactly at the centre
-        raise PointAtCentre("a point lies exactly at the circle centre")
+    dd, JTJ, g = _pass(workspace(xy) if work is None else work, cx, cy, r)
     return dd, JTJ, -g
 
 
-def workspace(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Buffers for :func:`normal_equations`: (3, block) with a row of ones, and (block,)."""
-    W = np.empty((3, min(n, _BLOCK)))
-    W[2] = 1.0
-    return W, np.empty(W.shape[1])
+def _pass(work: _Workspace, cx: float, cy: float, r: float):
+    """One pass of :func:`normal_equations` over the points of ``work``; returns W d = −Jᵀd
+    instead of Jᵀd."""
+    JTJ = g = None
+    dd = 0.0
+    for x, y, w, uv, u, v, rho, tmp in work.blocks:
+        np.subtract(x, cx, out=u)
+        np.subtract(y, cy, out=v)
+        np.multiply(u, u, out=rho)
+        rho += np.multiply(v, v, out=tmp)
+        np.sqrt(rho, out=rho)
+        np.divide(uv, rho, out=uv)
+        rho -= r  # now the residuals d
+        # the first block's sums start the totals (0 + x is x: the same numbers as zeros += x)
+        JTJ = w @ w.T if JTJ is None else JTJ + w @ w.T
+        g = w @ rho if g is None else g + w @ rho
+        dd += float(rho @ rho)
+    if not math.isfinite(JTJ[0, 0]):  # 0/0 for a point exactly at the centre
+        raise PointAtCentre("a point lies exactly at the circle centre")
+    return dd, JTJ, g
+
+
+class _Workspace:
+    """Buffers for the passes over one (2, n) point set: (u, v, 1), the distances and a scratch
+    row of a block.
+
+    ``blocks`` holds, for each block, the views that a pass works on (x, y, W, W[:2], u, v,
+    distances, scratch), made once per fit rather than in each of its 2 – 4 passes: at a
+    thousand points a pass takes about 20 µs, and numpy spends about a microsecond on each view,
+    small array or temporary it makes.
+    """
+
+    __slots__ = ("blocks",)
+
+    def __init__(self, xy: np.ndarray) -> None:
+        n = xy.shape[1]
+        size = min(n, _BLOCK)
+        W = np.empty((3, size))
+        W[2] = 1.0
+        rho, tmp = np.empty(size), np.empty(size)
+        self.blocks = []
+        for i in range(0, n, _BLOCK):
+            m = min(_BLOCK, n - i)
+            w = W if m == size else W[:, :m]
+            self.blocks.append((xy[0, i : i + m], xy[1, i : i + m], w, w[:2], w[0], w[1],
+                                rho[:m], tmp[:m]))
+
+
+def workspace(xy: np.ndarray) -> _Workspace:
+    """Buffers for :func:`normal_equations` on the (2, n) points ``xy``, reusable across its
+    calls on them."""
+    return _Workspace(xy)
 
 
 class PointAtCentre(ArithmeticError):
     """A point coincides with the centre, where the residual has no gradient."""
 
 
-def _solve_spd3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve A x = b for a symmetric positive definite 3 × 3 A by Cholesky (A = L Lᵀ).
+def _solve_spd3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float,
+                b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """Solve A x = b for a symmetric positive definite 3 × 3 A (upper triangle given) by
+    Cholesky, A = L Lᵀ.
 
-    Written out because numpy's general solver costs more in call overhead than the whole
-    factorisation; Cholesky is backward stable for SPD matrices.
+    Written out in Python floats because numpy's general solver costs more in call overhead than
+    the whole factorisation; Cholesky is backward stable for SPD matrices.
     """
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = A.tolist()
     if a00 <= 0:
         raise np.linalg.LinAlgError("not positive definite")
     l00 = math.sqrt(a00)
@@ -250,14 +278,13 @@ def _solve_spd3(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     if t <= 0:
         raise np.linalg.LinAlgError("not positive definite")
     l22 = math.sqrt(t)
-    b0, b1, b2 = b.tolist()
     y0 = b0 / l00
     y1 = (b1 - l10 * y0) / l11
     y2 = (b2 - l20 * y0 - l21 * y1) / l22
     x2 = y2 / l22
     x1 = (y1 - l21 * x2) / l11
     x0 = (y0 - l10 * x1 - l20 * x2) / l00
-    return np.array([x0, x1, x2])
+    return x0, x1, x2
 
 
 def levenberg_marquardt(xy: np.ndarray, start: tuple[float, float, float], *,
@@ -279,31 +306,44 @@ def levenberg_marquardt(xy: np.ndarray, start: tuple[float, float, float], *,
         another pass over the data, when this estimate (or the step itself) is below
         ``xtol · r``, which keeps the result invariant to translation and scaling.
     """
-    p = np.array(start, dtype=float)
-    work = workspace(xy.shape[1])
+    # The loop runs on Python floats: a step is a few dozen scalar operations, on which numpy's
+    # per-call overhead (arrays of 3, a 3 × 3 copy, flat-index scaling) cost about 10 µs per
+    # fit, half a pass over 1 000 points. The arithmetic is the same, operation for operation,
+    # so the results are the same numbers to the bit.
+    cx, cy, r = (float(v) for v in start)
+    work = _Workspace(xy)
     with np.errstate(divide="ignore", invalid="ignore"):
-        cost, JTJ, JTd = normal_equations(xy, *p, work)
+        cost, JTJ, g = _pass(work, cx, cy, r)
+        (a00, a01, a02), (_, a11, a12), (_, _, a22) = JTJ.tolist()
+        g0, g1, g2 = g.tolist()
         lam, converged, it, last = 1e-6, False, 0, None
         for it in range(1, max_iter + 1):  # noqa: B007 - it is reported
-            A = JTJ.copy()
-            A.flat[::4] *= 1.0 + lam  # Marquardt's scaling of the diagonal
+            f = 1.0 + lam  # Marquardt's scaling of the diagonal
+            # the step solves (JᵀJ + λ diag) step = −Jᵀd = g (rounding is symmetric in sign, so
+            # this is −solve(A, Jᵀd) to the bit)
             try:
-                step = -_solve_spd3(A, JTd)
+                step = _solve_spd3(a00 * f, a01, a02, a11 * f, a12, a22 * f, g0, g1, g2)
             except np.linalg.LinAlgError as exc:
                 raise FitError("geometric fit failed: singular normal equations") from exc
-            size = math.sqrt(step @ step)
-            tol = xtol * abs(p[2])  # relative to the radius: invariant to shifts and scale
+            s0, s1, s2 = step
+            # BLAS's dot, not a sum written in Python, which rounds differently (in the last bit
+            # for a fifth of random steps) and could, rarely, flip the stopping rule's decision
+            size = math.sqrt(np.dot(step, step))
+            tol = xtol * abs(r)  # relative to the radius: invariant to shifts and scale
             left = size
             if last is not None and size < last:
                 q = size / last
                 left = size * q / (1.0 - q)
             if left <= tol or size <= tol:
-                p += step  # the remaining step is negligible: take it without another pass
+                cx, cy, r = cx + s0, cy + s1, r + s2  # negligible: taken without another pass
                 converged = True
                 break
-            t_cost, t_JTJ, t_JTd = normal_equations(xy, *(p + step), work)
+            tx, ty, tr = cx + s0, cy + s1, r + s2
+            t_cost, t_JTJ, t_g = _pass(work, tx, ty, tr)
             if t_cost <= cost:
-                p, cost, JTJ, JTd, last = p + step, t_cost, t_JTJ, t_JTd, size
+                cx, cy, r, cost, JTJ, last = tx, ty, tr, t_cost, t_JTJ, size
+                (a00, a01, a02), (_, a11, a12), (_, _, a22) = JTJ.tolist()
+                g0, g1, g2 = t_g.tolist()
                 lam = max(lam / 10.0, 1e-12)
             else:
                 lam *= 10.0
@@ -311,9 +351,9 @@ def levenberg_marquardt(xy: np.ndarray, start: tuple[float, float, float], *,
                 if lam > 1e12:  # no step lowers the cost any more: we are at the minimum
                     converged = True
                     break
-    if not np.all(np.isfinite(p)) or p[2] <= 0:
+    if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(r)) or r <= 0:
         raise FitError("geometric fit diverged (no finite circle with positive radius)")
-    return GeometricResult(float(p[0]), float(p[1]), float(p[2]), JTJ, cost, it, converged)
+    return GeometricResult(cx, cy, r, JTJ, cost, it, converged)
 
 
 @dataclass(frozen=True)
@@ -358,8 +398,9 @@ def paper_steepest_descent(xy: np.ndarray, start: tuple[float, float, float], *,
     p = np.array(start, dtype=float)
     k = np.asarray(step, dtype=float) * (1.0 / xy.shape[1] if gradient == "mean" else 1.0)
     converged, ep = False, 0
+    work = workspace(xy)
     for ep in range(1, epochs + 1):  # noqa: B007 - ep is reported
-        _, _, JTd = normal_equations(xy, *p)
+        _, _, JTd = normal_equations(xy, *p, work)
         grad = 2.0 * JTd  # ∂e/∂(cx, cy, r) = 2 Jᵀd
         if np.linalg.norm(grad) * (k[0] / step[0]) < gtol:
             converged = True

@@ -230,10 +230,11 @@ def as_xy(points) -> np.ndarray:
 def _check_spread(m: circles.Moments, n: int) -> None:
     """Raise FitError when the points coincide or lie on a line."""
     (a, b), (_, c) = m.cov.tolist()
+    mx, my = m.mean.tolist()  # Python floats: numpy's overhead on 2 numbers costs more
     half_gap = math.hypot((a - c) / 2, b)  # eigenvalues of [[a, b], [b, c]]: mid ± half_gap
     big, small = (a + c) / 2 + half_gap, (a + c) / 2 - half_gap
-    if big <= 0 or math.sqrt(big) <= 1e-12 * (1.0 + np.abs(m.mean).max()):
-        raise FitError(f"all {n} points coincide at ({m.mean[0]:g}, {m.mean[1]:g})")
+    if big <= 0 or math.sqrt(big) <= 1e-12 * (1.0 + max(abs(mx), abs(my))):
+        raise FitError(f"all {n} points coincide at ({mx:g}, {my:g})")
     if small <= (_COLLINEAR_RATIO**2) * big:
         raise FitError(f"the {n} points are collinear: no finite circle passes through them")
 
