@@ -4,10 +4,12 @@ libraries a user would otherwise pick (circle-fit, scikit-image), in one run on 
     python benchmarks/fit_bench.py            # full run (about a minute)
     python benchmarks/fit_bench.py --quick    # smoke run (a few seconds, looser statistics)
     python benchmarks/fit_bench.py --check    # exit 1 if a target is missed
+    python benchmarks/fit_bench.py --check-accuracy   # exit 1 if a load-independent one is
 
 Every speed figure is a ratio against a peer timed in the same process, interleaved with ours
 (batches alternate), so machine load affects both alike. Accuracy is judged against the
-Kanatani–Cramér–Rao (KCR) lower bound by Monte Carlo.
+Kanatani–Cramér–Rao (KCR) lower bound by Monte Carlo (seeded, so the same on every run). The
+speed targets are timing targets, the others load-independent (see ``_targets.py``).
 """
 
 from __future__ import annotations
@@ -141,13 +143,13 @@ def speed_and_accuracy(quick: bool) -> None:
         lsq = t["circle-fit least_squares_circle"] / base
         if n == 1164:
             target("geometric ≥ 2× faster than circle-fit least_squares_circle at 1 164",
-                   lsq >= 2.0, f"{lsq:.2f}×")
+                   lsq >= 2.0, f"{lsq:.2f}×", timing=True)
         if n == 100_000:
             target("geometric ≥ 1.5× faster than circle-fit least_squares_circle at 100 000",
-                   lsq >= 1.5, f"{lsq:.2f}×")
+                   lsq >= 1.5, f"{lsq:.2f}×", timing=True)
             pr = t["circle-fit prattSVD"] / t["sarco pratt"]
             target("pratt ≥ 5× faster than circle-fit prattSVD at 100 000", pr >= 5.0,
-                   f"{pr:.2f}×")
+                   f"{pr:.2f}×", timing=True)
 
 
 def same_optimum() -> None:
@@ -164,7 +166,7 @@ def same_optimum() -> None:
         worst = max(worst, d)
         print(f"  N = {n:>6}: max |Δ| = {d:.2e} mm  ({f.iterations} LM iterations)")
     target("geometric converges to the generic solver's optimum", worst <= 1e-6,
-           f"max |Δ| {worst:.1e} mm ≤ 1e-6 mm")
+           f"max |Δ| {worst:.1e} mm ≤ 1e-6 mm", timing=False)
 
 
 def kcr_arc(quick: bool) -> None:
@@ -191,9 +193,9 @@ def kcr_arc(quick: bool) -> None:
     bias = g[:, 2].mean() - 65.5
     se_bias = g[:, 2].std() / np.sqrt(trials)
     target("geometric radius spread within 5 % of KCR", abs(spread - 1) <= 0.05,
-           f"SD/KCR = {spread:.3f}")
+           f"SD/KCR = {spread:.3f}", timing=False)
     target("geometric radius bias under 0.05 mm", abs(bias) < 0.05,
-           f"{bias:+.4f} ± {se_bias:.4f} mm")
+           f"{bias:+.4f} ± {se_bias:.4f} mm", timing=False)
 
 
 def robust(quick: bool) -> None:
@@ -237,7 +239,7 @@ def robust(quick: bool) -> None:
     target("robust centre and radius errors within 20 % of the outlier-free KCR bound",
            rc <= 1.2 and rr <= 1.2, f"centre {rc:.3f}, radius {rr:.3f} × KCR "
            f"(RANSAC: {ratios['scikit-image RANSAC + CircleModel'][0]:.2f}, "
-           f"{ratios['scikit-image RANSAC + CircleModel'][1]:.2f})")
+           f"{ratios['scikit-image RANSAC + CircleModel'][1]:.2f})", timing=False)
 
 
 def paper_method() -> None:
@@ -287,13 +289,13 @@ def pipeline(quick: bool) -> None:
     print(f"  ours {t['ours'] * 1e3:.0f} ms (band + robust 2-arc fit), transform-everything "
           f"baseline {t['naive'] * 1e3:.0f} ms: {t['naive'] / t['ours']:.1f}× faster")
     target("full-resolution 8-cloud pipeline under 0.5 s", t["ours"] < 0.5,
-           f"{t['ours'] * 1e3:.0f} ms = {t['ours'] / 0.5:.2f} × the 0.5 s budget")
+           f"{t['ours'] * 1e3:.0f} ms = {t['ours'] / 0.5:.2f} × the 0.5 s budget", timing=True)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions and trials")
-    ap.add_argument("--check", action="store_true", help="exit 1 if any target is missed")
+    Targets.add_arguments(ap)
     a = ap.parse_args(argv)
     same_optimum()
     speed_and_accuracy(a.quick)
@@ -301,7 +303,7 @@ def main(argv=None) -> int:
     robust(a.quick)
     paper_method()
     pipeline(a.quick)
-    return target.finish(a.check)
+    return target.finish(a.check, a.check_accuracy)
 
 
 if __name__ == "__main__":

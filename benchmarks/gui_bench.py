@@ -3,10 +3,13 @@
     python benchmarks/gui_bench.py            # all three, the full default θ range
     python benchmarks/gui_bench.py --quick    # shorter runs, a −10…0° scan
     python benchmarks/gui_bench.py --check    # exit 1 if a target is missed
+    python benchmarks/gui_bench.py --check-accuracy   # exit 1 if a load-independent one is
 
 Runs under Xvfb with the xcb platform (OpenGL through Mesa's llvmpipe, no GPU): the script
 re-executes itself under ``xvfb-run`` unless it already runs there. Every figure is set beside a
 baseline measured in the same run (an empty 3D scene, 10 s of telemetry, an idle window).
+Rates, redraw times and stalls are timing targets; what is drawn and how the scan ends are
+load-independent (see ``_targets.py``).
 """
 
 from __future__ import annotations
@@ -93,7 +96,9 @@ def bench_3d(app, quick: bool) -> None:
     v.show()
     if not v.available:
         print(f"  not measured: {v.unavailable_reason}")
-        target("3D: ≥ 20 redraws/s with 8 full-band clouds", False, "no OpenGL")
+        target("3D: 8 full-band clouds drawn, thinned to the point budget", False, "no OpenGL",
+               timing=False)
+        target("3D: ≥ 20 redraws/s with 8 full-band clouds", False, "no OpenGL", timing=True)
         v.close()
         return
     base = _orbit_rate(app, v, seconds)
@@ -109,8 +114,15 @@ def bench_3d(app, quick: bool) -> None:
     rate = _orbit_rate(app, v, seconds)
     print(f"  {'8 × 150 000 points':<28}{rate:8.1f} /s   ratio to empty {rate / base:.3f}; "
           f"{v.n_displayed()} points shown; adding the 8 clouds took {add_ms:.0f} ms")
+    # what the GL scatter holds, and that it was drawn at all (any rate > 0): not the rate
+    budget = min(sum(len(p) for _, p in clouds), v.max_points)
+    in_scatter = len(v._scatter.pos)
+    target("3D: 8 full-band clouds drawn, thinned to the point budget",
+           rate > 0 and in_scatter == v.n_displayed() == budget,
+           f"{in_scatter} points in the scatter, budget {budget}, "
+           f"{'drawn' if rate > 0 else 'never drawn'}", timing=False)
     target("3D: ≥ 20 redraws/s with 8 full-band clouds", rate >= 20,
-           f"{rate:.1f} /s ({v.n_displayed()} of {8 * 150_000} points drawn)")
+           f"{rate:.1f} /s ({v.n_displayed()} of {8 * 150_000} points drawn)", timing=True)
     v.close()
 
 
@@ -182,9 +194,9 @@ def bench_plots(app, quick: bool, tmp: Path) -> None:
           f"p95 {np.percentile(whole, 95):.2f} ms)")
     ratio = full.mean() / short.mean()
     print(f"  ratio 15 min / 10 s (means): {ratio:.2f}")
-    target("plots: 15 min / 10 s redraw ratio ≤ 3", ratio <= 3, f"{ratio:.2f}")
+    target("plots: 15 min / 10 s redraw ratio ≤ 3", ratio <= 3, f"{ratio:.2f}", timing=True)
     target("plots: ≤ 25 ms per redraw with 15 min of telemetry", full.mean() <= 25,
-           f"mean {full.mean():.1f} ms, p95 {np.percentile(full, 95):.1f} ms")
+           f"mean {full.mean():.1f} ms, p95 {np.percentile(full, 95):.1f} ms", timing=True)
     win.close()
 
 
@@ -427,9 +439,10 @@ def bench_heartbeat(app, quick: bool, tmp: Path, paint_log: bool = False) -> Non
     held = sum(late for _, late, _ in sampler.late)
     print(f"  a 10 ms Python sampler thread woke ≥ 30 ms late {n_late} times, {held:.1f} s in "
           f"all: the GIL (or both cores) was held that long by the scan's threads")
-    target("heartbeat: scan reaches Done", done == ["done"], done[0] if done else "—")
+    target("heartbeat: scan reaches Done", done == ["done"], done[0] if done else "—",
+           timing=False)
     target("heartbeat: max stall ≤ 50 ms during the scan", mx <= 50,
-           f"max {mx:.1f} ms, p99 {p99:.1f} ms (idle max {g_idle.max():.1f} ms)")
+           f"max {mx:.1f} ms, p99 {p99:.1f} ms (idle max {g_idle.max():.1f} ms)", timing=True)
     win.close()
 
 
@@ -437,7 +450,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs, a −10…0° scan")
-    ap.add_argument("--check", action="store_true", help="exit 1 if a target is missed")
+    Targets.add_arguments(ap)
     ap.add_argument("--parts", default="3d,plots,heartbeat")
     ap.add_argument("--paint-log", action="store_true",
                     help="heartbeat: name the widgets painted in the worst gaps (slower)")
@@ -458,7 +471,7 @@ def main(argv=None) -> int:
             bench_plots(app, a.quick, Path(tmp))
         if "heartbeat" in parts:
             bench_heartbeat(app, a.quick, Path(tmp), a.paint_log)
-    return target.finish(a.check)
+    return target.finish(a.check, a.check_accuracy)
 
 
 if __name__ == "__main__":

@@ -3,9 +3,12 @@
     python benchmarks/scan_bench.py            # continuous and stepwise, the paper's 71.5°
     python benchmarks/scan_bench.py --quick    # a 20° sweep, for a smoke run
     python benchmarks/scan_bench.py --check    # exit 1 if a target is missed
+    python benchmarks/scan_bench.py --check-accuracy   # exit 1 if a load-independent one is
 
-Device times are simulated seconds (the twin runs in lockstep, as fast as the host can).
-Ratios are against the paper's figures (Figure 12, Table 4), printed beside ours.
+Device times are simulated seconds (the twin runs in lockstep, as fast as the host can), so the
+force, thickness, coverage and device-time targets do not depend on the machine's load; only the
+fit's computation time is a timing target (see ``_targets.py``). Ratios are against the paper's
+figures (Figure 12, Table 4), printed beside ours.
 """
 
 from __future__ import annotations
@@ -91,36 +94,40 @@ def report(mode: str, s: dict) -> None:
     print(f"  max force {f['max_n']:.2f} N; {s['n_frames']} frames, largest θ gap "
           f"{s['max_gap_deg']:.3f}°; fit computation {s['compute_s']:.3f} s; bean-curd "
           f"thickness {th.mean():.2f} mm over {th.size} frames")
-    target(f"{mode}: reaches Done", s["state"] == "done", s["reason"])
+    target(f"{mode}: reaches Done", s["state"] == "done", s["reason"], timing=False)
     target(f"{mode}: force 2.50 N with SD ≤ 0.08 N", abs(f["mean_n"] - 2.5) <= 0.02 and
-           f["sd_n"] <= 0.08, f"{f['mean_n']:.3f} ± {f['sd_n']:.3f} N")
-    target(f"{mode}: never above the 10 N hard limit", f["max_n"] < 10, f"max {f['max_n']:.2f} N")
+           f["sd_n"] <= 0.08, f"{f['mean_n']:.3f} ± {f['sd_n']:.3f} N", timing=False)
+    target(f"{mode}: never above the 10 N hard limit", f["max_n"] < 10, f"max {f['max_n']:.2f} N",
+           timing=False)
     target(f"{mode}: bean-curd thickness SD ≤ 0.1 mm", th.size > 0 and th.std() <= 0.1,
-           f"{th.std():.3f} mm")
+           f"{th.std():.3f} mm", timing=False)
     if mode == "continuous":
         full = s["range_deg"] >= 71.5
         target("continuous: 71.5° in ≤ 60 s device time" if full else
                "continuous: sweep rate for 71.5° in ≤ 60 s",
                s["sweep_device_time_s"] / s["range_deg"] * 71.5 <= 60.0,
                f"{s['sweep_device_time_s']:.1f} s for {s['range_deg']:.1f}° "
-               f"(× {PAPER['sweep_s'] / s['sweep_device_time_s']:.0f} faster than the paper)")
+               f"(× {PAPER['sweep_s'] / s['sweep_device_time_s']:.0f} faster than the paper)",
+               timing=False)  # simulated device time
         target("continuous: a frame at least every 0.5°", s["max_gap_deg"] <= 0.5,
-               f"largest gap {s['max_gap_deg']:.3f}°")
-        target("capture + fit ≤ 15 s device time, computation ≤ 1 s",
-               s["capture_fit_device_time_s"] <= 15 and s["compute_s"] <= 1.0,
-               f"{s['capture_fit_device_time_s']:.1f} s, {s['compute_s']:.3f} s")
+               f"largest gap {s['max_gap_deg']:.3f}°", timing=False)
+        # simulated device time: the lockstep clock stands still while the fit computes
+        target("capture + fit ≤ 15 s device time", s["capture_fit_device_time_s"] <= 15,
+               f"{s['capture_fit_device_time_s']:.1f} s", timing=False)
+        target("fit computation ≤ 1 s", s["compute_s"] <= 1.0, f"{s['compute_s']:.3f} s wall",
+               timing=True)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a 20° sweep")
-    ap.add_argument("--check", action="store_true", help="exit 1 if a target is missed")
+    Targets.add_arguments(ap)
     ap.add_argument("--modes", default="continuous,stepwise")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         for mode in a.modes.split(","):
             report(mode, one_scan(mode, a.quick, Path(tmp)))
-    return target.finish(a.check)
+    return target.finish(a.check, a.check_accuracy)
 
 
 if __name__ == "__main__":
