@@ -14,7 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ProbePose", "probe_pose"]
+__all__ = ["PROBE_BODY_LENGTH_MM", "PROBE_FACE_WIDTH_MM", "PROBE_THICKNESS_MM", "ProbePose",
+           "probe_outline", "probe_pose", "probe_wireframe"]
+
+# The probe as every view draws it: the 38 mm linear array's face and a body up its axis.
+PROBE_FACE_WIDTH_MM = 38.0  # the linear array, across the scan plane
+PROBE_BODY_LENGTH_MM = 30.0  # drawn length of the body along the probe axis
+PROBE_THICKNESS_MM = 10.0  # elevation, along z (out of the scan plane)
+PROBE_AXIS_LINE_MM = 80.0  # the 3D view's axis line from the face centre, away from the skin
 
 
 @dataclass(frozen=True)
@@ -48,6 +55,31 @@ def probe_pose(theta_deg: float, r_mm: float, psi_deg: float, z_mm: float = 0.0)
     """Forward kinematics: the probe pose for axis positions (θ, r, ψ, z)."""
     t = math.radians(theta_deg)
     return ProbePose(r_mm * math.sin(t), r_mm * math.cos(t), z_mm, theta_deg + psi_deg)
+
+
+def probe_outline(pose: ProbePose) -> np.ndarray:
+    """The probe in the scan plane: a closed (5, 2) polygon of x, y in mm, from one end of the
+    face to the other, up the body and back (the first vertex repeated last)."""
+    c = np.array([pose.x_mm, pose.y_mm])
+    u = np.array(pose.across) * PROBE_FACE_WIDTH_MM / 2
+    a = np.array(pose.axis) * PROBE_BODY_LENGTH_MM
+    return np.array([c - u, c + u, c + u + a, c - u + a, c - u])
+
+
+def probe_wireframe(pose: ProbePose) -> np.ndarray:
+    """The probe in 3D: (26, 3) end points of line segments in mm, pairwise: the 12 edges of
+    the body (the :func:`probe_outline` box, :data:`PROBE_THICKNESS_MM` thick in z) and, last,
+    the axis line from the face centre."""
+    c = np.array([pose.x_mm, pose.y_mm, pose.z_mm])
+    u = np.array([*pose.across, 0.0]) * PROBE_FACE_WIDTH_MM / 2
+    a = np.array([*pose.axis, 0.0])
+    e = np.array([0.0, 0.0, PROBE_THICKNESS_MM / 2])
+    corners = [c + su * u + sa * a * PROBE_BODY_LENGTH_MM + se * e
+               for sa in (0, 1) for su in (-1, 1) for se in (-1, 1)]  # index 4sa + 2su + se
+    edges = [(i, j) for i in range(8) for j in range(i + 1, 8)
+             if bin(i ^ j).count("1") == 1]  # corners that differ in one sign: the 12 edges
+    seg = [corners[k] for ij in edges for k in ij]
+    return np.asarray([*seg, c, c + a * PROBE_AXIS_LINE_MM])
 
 
 @dataclass(frozen=True)

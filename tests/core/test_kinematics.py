@@ -1,7 +1,15 @@
 import numpy as np
 import pytest
 
-from sarco_gui.core.kinematics import arc_target, probe_pose
+from sarco_gui.core.kinematics import (
+    PROBE_BODY_LENGTH_MM,
+    PROBE_FACE_WIDTH_MM,
+    PROBE_THICKNESS_MM,
+    arc_target,
+    probe_outline,
+    probe_pose,
+    probe_wireframe,
+)
 
 
 def test_forward_kinematics_conventions():
@@ -39,3 +47,32 @@ def test_jacobian_matches_finite_steps():
 def test_ray_that_misses_the_arc():
     with pytest.raises(ValueError, match="does not meet"):
         arc_target(0.0, 500.0, 0.0, 10.0)
+
+
+@pytest.mark.parametrize("theta, r, psi", [(0.0, 80.0, 0.0), (30.0, 70.0, 10.0),
+                                          (-41.5, 66.0, -7.0)])
+def test_probe_outline_sits_on_the_face_centre_across_the_axis(theta, r, psi):
+    pose = probe_pose(theta, r, psi, 150.0)
+    out = probe_outline(pose)
+    assert out.shape == (5, 2) and np.array_equal(out[0], out[-1])  # closed
+    face_centre = (out[0] + out[1]) / 2
+    assert face_centre == pytest.approx((pose.x_mm, pose.y_mm), abs=1e-9)
+    assert np.linalg.norm(out[1] - out[0]) == pytest.approx(PROBE_FACE_WIDTH_MM)
+    body = out[2] - out[1]  # up the probe axis, away from the skin
+    assert body == pytest.approx(np.array(pose.axis) * PROBE_BODY_LENGTH_MM)
+    assert np.dot(out[1] - out[0], body) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_probe_wireframe_is_the_outline_box_with_its_axis():
+    pose = probe_pose(30.0, 70.0, 10.0, 5.0)
+    seg = probe_wireframe(pose)
+    assert seg.shape == (26, 3)
+    face, tip = seg[-2], seg[-1]
+    assert face == pytest.approx((pose.x_mm, pose.y_mm, 5.0))
+    axis = (tip - face) / np.linalg.norm(tip - face)
+    assert axis == pytest.approx((np.sin(np.radians(40)), np.cos(np.radians(40)), 0.0))
+    box = seg[:-2]
+    assert np.ptp(box[:, 2]) == pytest.approx(PROBE_THICKNESS_MM)
+    # seen along z the box is the scan-plane outline
+    corners = {tuple(np.round(p, 9)) for p in box[:, :2]}
+    assert corners == {tuple(np.round(p, 9)) for p in probe_outline(pose)[:4]}
