@@ -14,22 +14,32 @@ os.environ["XDG_DATA_HOME"] = os.path.join(_home, "data")
 
 
 @pytest.fixture(scope="session")
-def scanned_session(tmp_path_factory):
-    """A real session folder: a short simulated scan of the bean-curd twin (θ −10 … 0°),
-    written once by the session writer. Read it only; copy it (``session_copy``) to damage it.
-    """
+def scanned_run(tmp_path_factory):
+    """A short simulated scan of the bean-curd twin (θ −10 … 0°), run once: the session folder
+    its writer wrote and the records the scanning window would have been sent meanwhile (the
+    scan process's display copies). Read them only; copy the folder (``session_copy``) to
+    damage it."""
     from sarco_gui.config import Config
     from sarco_gui.devices.factory import open_devices
     from sarco_gui.runner import run_scan
+    from sarco_gui.runner.child import for_display
 
     cfg = Config()
     cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-10.0,
                                                             theta_end_deg=0.0))
     folder = tmp_path_factory.mktemp("scanned") / "20261213-120000_subj_abcdef"
+    records = []
     devs = open_devices(cfg.devices, speed=None, phantom="bean-curd", hand_eye=cfg.hand_eye)
     try:
-        engine = run_scan(devs, cfg, folder, subject="subj", operator="op A")
+        engine = run_scan(devs, cfg, folder, subject="subj", operator="op A",
+                          subscribers=(lambda rec: records.append(for_display(rec)),))
     finally:
         devs.close()
     assert engine.outcome[0] == "done"
-    return folder
+    return folder, tuple(records), cfg
+
+
+@pytest.fixture(scope="session")
+def scanned_session(scanned_run):
+    """The folder of :func:`scanned_run`: a real session written by the session writer."""
+    return scanned_run[0]

@@ -336,6 +336,32 @@ class SessionData:
             return None
         return pts if pts.ndim == 2 and pts.shape[1] == 2 else None
 
+    def captured_clouds(self) -> list[tuple[float, float, np.ndarray]]:
+        """The captures as ``clouds/clouds.json`` lists them: (θ deg, z mm, (N, 3) camera-frame
+        points in mm) each, in capture order; empty if the session kept none.
+
+        Raises
+        ------
+        SessionFormatError
+            ``clouds.json`` or one of its PLY files is damaged or missing.
+        """
+        d = self.folder / "clouds"
+        if not (d / "clouds.json").is_file():
+            return []
+        try:
+            entries = json.loads((d / "clouds.json").read_text(encoding="utf-8"))["clouds"]
+            listed = [(str(e["file"]), float(e["theta_deg"]), float(e["z_mm"]))
+                      for e in entries if e.get("frame", "camera") == "camera"]
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+            raise SessionFormatError(f"{d / 'clouds.json'}: damaged ({exc})") from None
+        out = []
+        for name, theta, z in listed:
+            try:
+                out.append((theta, z, read_ply(d / name)))
+            except InputFileError as exc:
+                raise SessionFormatError(f"{d / name}: {exc}") from None
+        return out
+
     def merged_cloud(self) -> np.ndarray | None:
         """``clouds/merged_robot.ply`` as (N, 3) mm in robot coordinates; None if absent."""
         if self._cloud is None:

@@ -1,4 +1,5 @@
-"""Preallocated ring buffer for live plots: appends are O(1), no allocation per sample."""
+"""Preallocated ring buffer for the telemetry a view model holds: appends are O(1), no allocation
+per sample."""
 
 from __future__ import annotations
 
@@ -17,6 +18,19 @@ class RingBuffer:
     def append(self, row) -> None:
         self._a[self._n % len(self._a)] = row
         self._n += 1
+
+    def extend(self, rows) -> None:
+        """Append many rows at once (a replayed session's telemetry): one copy, no loop."""
+        rows = np.asarray(rows, dtype=np.float64).reshape(-1, self._a.shape[1])
+        cap, n = len(self._a), len(rows)
+        keep = min(n, cap)  # more rows than the buffer holds: only the newest stay
+        where = (self._n + n - keep + np.arange(keep)) % cap
+        self._a[where] = rows[n - keep:]
+        self._n += n
+
+    @property
+    def capacity(self) -> int:
+        return len(self._a)
 
     def __len__(self) -> int:
         return min(self._n, len(self._a))
