@@ -35,6 +35,7 @@ class GuiOptions:
     review: Path | None = None  # open this session folder in the review window
     subject: str | None = None  # pre-filled pseudonym and operator (demos, unattended runs)
     operator: str | None = None
+    phantom: str | None = None  # the simulated subject (None: the configured one)
 
 
 def resolve_sessions_dir(options: GuiOptions, saved: Path | None) -> Path:
@@ -70,14 +71,20 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
                    help="quit when the scan ends (or at once if none was started)")
     p.add_argument("--speed", default="1", metavar="N|max",
                    help="simulated time: real time × N (default 1), or max")
+    p.add_argument("--phantom", default=None, metavar="NAME",
+                   help="simulated phantom: bean-curd (default), piggy-bank or thigh")
     a = p.parse_args(argv)
     from sarco_gui.devices.sim.clock import parse_speed  # noqa: PLC0415
+    from sarco_gui.devices.sim.phantoms import MODELS  # noqa: PLC0415
 
     try:
         speed = parse_speed(a.speed)
     except ValueError as exc:
         p.error(f"--speed: {exc}")
+    if a.phantom is not None and a.phantom not in MODELS:
+        p.error(f"--phantom: unknown phantom {a.phantom!r}: choose one of {', '.join(MODELS)}")
     return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir, config=a.config,
                       screenshot=a.screenshot, autostart=a.autostart,
                       quit_when_done=a.quit_when_done, speed=speed, settings=a.settings,
-                      review=a.review, subject=a.subject, operator=a.operator)
+                      review=a.review, subject=a.subject, operator=a.operator,
+                      phantom=a.phantom)

@@ -15,11 +15,10 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
 from sarco_gui import records as R
 from sarco_gui.records import Command, State
 from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
+from sarco_gui.view.model import CLOUD_POINTS, display_points
 
 __all__ = ["DISPLAY_CLOUD_POINTS", "for_display", "scan_child"]
 
@@ -27,21 +26,18 @@ __all__ = ["DISPLAY_CLOUD_POINTS", "for_display", "scan_child"]
 DROPPABLE = (R.TelemetryRecord, R.FrameRecord, R.ProgressRecord)
 PAUSABLE = (State.APPROACH, State.SWEEP)  # the probe near or on the skin: the watchdog pauses
 BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
-DISPLAY_CLOUD_POINTS = 8_000  # the window shows at most this many points of each cloud
+DISPLAY_CLOUD_POINTS = CLOUD_POINTS  # the window shows at most this many points of each cloud
 SEND_PERIOD_S = 0.05
 
 
 def for_display(rec: R.Record) -> R.Record:
     """The record as the window needs it: a captured cloud (921 600 camera pixels, most of them
-    invalid) thinned to its valid points, evenly spread, at most ``DISPLAY_CLOUD_POINTS``.
-    The session writer always gets the full record."""
+    invalid) thinned to at most ``DISPLAY_CLOUD_POINTS`` valid points by the view model's own
+    rule (so the window thins nothing again). The session writer always gets the full record."""
     if not isinstance(rec, R.CloudRecord):
         return rec
-    pts = rec.points_mm.reshape(-1, 3)
-    valid = np.flatnonzero(pts[:, 2] > 0)
-    if len(valid) > DISPLAY_CLOUD_POINTS:
-        valid = valid[np.linspace(0, len(valid) - 1, DISPLAY_CLOUD_POINTS).astype(np.int64)]
-    return dataclasses.replace(rec, points_mm=np.ascontiguousarray(pts[valid]))
+    return dataclasses.replace(rec, points_mm=display_points(rec.points_mm,
+                                                             DISPLAY_CLOUD_POINTS))
 
 
 class _ToWindow:
@@ -116,7 +112,8 @@ def _window_watchdog(engine, heard: list, limit_s: float, done: threading.Event)
                          "press Resume when it answers again")
 
 
-def scan_child(conn, config, folder: Path, speed, subject: str, operator: str) -> None:
+def scan_child(conn, config, folder: Path, speed, subject: str, operator: str,
+               phantom: str | None = None) -> None:
     """The scan process's main function (started with ``spawn``)."""
     from sarco_gui.devices.factory import open_devices  # noqa: PLC0415 - heavy, child only
     from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
@@ -126,10 +123,11 @@ def scan_child(conn, config, folder: Path, speed, subject: str, operator: str) -
     if speed is None:  # "as fast as the machine allows": but never at the window's expense
         os.nice(10)
     try:
-        devs = open_devices(config.devices, speed=speed, hand_eye=config.hand_eye)
+        devs = open_devices(config.devices, speed=speed, phantom=phantom,
+                            hand_eye=config.hand_eye)
     except SarcoError as exc:
         folder.rmdir()  # nothing was recorded
-        conn.send(OpenFailed(str(exc)))
+        conn.send(OpenFailed(str(exc), getattr(exc, "device", None)))
         conn.close()
         return
     window = _ToWindow(conn)

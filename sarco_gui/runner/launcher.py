@@ -7,7 +7,7 @@ import threading
 from pathlib import Path
 
 from sarco_gui import records as R
-from sarco_gui.records import Command, Outcome, State
+from sarco_gui.records import Command, FaultKind, Outcome, State
 from sarco_gui.runner.child import scan_child
 from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
 
@@ -25,12 +25,14 @@ class ScanLauncher:
     """
 
     def __init__(self, config, sessions_dir: Path, *, speed: float | None = 1.0,
-                 subject: str = "anonymous", operator: str = "", subscribers=()) -> None:
+                 subject: str = "anonymous", operator: str = "", subscribers=(),
+                 phantom: str | None = None) -> None:
         self.config, self.sessions_dir, self.speed = config, Path(sessions_dir), speed
-        self.subject, self.operator = subject, operator
+        self.subject, self.operator, self.phantom = subject, operator, phantom
         self.subscribers = list(subscribers)
         self.folder: Path | None = None
         self.error: str | None = None
+        self.error_device: str | None = None  # the device that did not open, if one did not
         self.state = State.IDLE
         self.dropped = 0  # display records the child skipped under a backlog (known at the end)
         self.dropped_reported = False
@@ -46,7 +48,7 @@ class ScanLauncher:
         self._conn, child = ctx.Pipe(duplex=True)
         self._proc = ctx.Process(target=scan_child, name="sarco-scan",
                                  args=(child, self.config, self.folder, self.speed,
-                                       self.subject, self.operator))
+                                       self.subject, self.operator, self.phantom))
         self._proc.start()
         child.close()
         self._thread.start()
@@ -70,7 +72,7 @@ class ScanLauncher:
                         closed = closed or isinstance(rec, R.SessionClosed)
                         self._deliver(rec)
                 elif isinstance(msg, OpenFailed):  # nothing recorded: the devices did not open
-                    self.error = msg.message
+                    self.error, self.error_device = msg.message, msg.device
                     self.folder = None
                 elif isinstance(msg, Failed):
                     self.error = msg.message
@@ -82,6 +84,11 @@ class ScanLauncher:
             if not closed:  # never opened, or the scan process died: say so, never hang
                 why = self.error or (f"the scan process ended unexpectedly (exit code "
                                      f"{self._proc.exitcode})")
+                opened = self.folder is not None
+                self._deliver(R.FaultRecord(
+                    0.0, FaultKind.INTERNAL if opened else FaultKind.DEVICE, why,
+                    "check the probe before moving the subject" if opened else
+                    "nothing was recorded", self.error_device))
                 self._deliver(R.SessionClosed(0.0, Outcome.FAULT, why))
 
     def running(self) -> bool:

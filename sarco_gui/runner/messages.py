@@ -23,6 +23,7 @@ class Records:
 @dataclass(frozen=True)
 class OpenFailed:
     message: str
+    device: str | None = None  # the DeviceKind that did not open (DeviceError.device)
 
 
 @dataclass(frozen=True)
