@@ -129,33 +129,31 @@ def _window(sessions: Path, theta=None):
     return MainWindow(cfg, opts)
 
 
-def _telemetry(n: int) -> np.ndarray:
+def _telemetry(n: int) -> dict:
     t = np.arange(n) / 100.0
-    return np.column_stack([t, 80 + 2 * np.sin(t / 7), -41.5 + (t % 60), 3 * np.sin(t / 3),
-                            2.5 + 0.05 * np.sin(t * 9), np.full(n, 2.5)])
+    return {"t_s": t, "r_mm": 80 + 2 * np.sin(t / 7), "theta_deg": -41.5 + (t % 60),
+            "psi_deg": 3 * np.sin(t / 3), "force_n": 2.5 + 0.05 * np.sin(t * 9),
+            "force_setpoint_n": np.full(n, 2.5), "z_mm": np.full(n, 150.0)}
 
 
 def _redraw_ms(app, win, rows: int, reps: int, whole: bool = False) -> np.ndarray:
-    """Time of one live redraw: 3 new rows (30 ms at 100 Hz) appended, ``redraw()``, then the
-    repaint of the three plots (or of the whole window) and one event-loop pass for the
-    scene updates pyqtgraph defers; the ring buffer holds ``rows`` rows."""
-    from sarco_gui.gui.ring import RingBuffer
-    from sarco_gui.gui.windows.main_window import TELEMETRY_CAPACITY
+    """Time of one live redraw: 3 new rows (30 ms at 100 Hz) appended to the window's view
+    model, ``redraw()``, then the repaint of the three plots (or of the whole window) and one
+    event-loop pass for the scene updates pyqtgraph defers; the model holds ``rows`` rows."""
+    from sarco_gui import records as R
 
     data = _telemetry(rows + 3 * reps + 50)
-    win.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
-    for row in data[:rows]:
-        win.tele.append(row)
+    win.model.reset()
+    win.model.feed(R.CalibrationRecord(-1.0, (0.0, 0.0, 0.0), 0.1))  # force is plotted
+    win.model.extend_telemetry(**{k: v[:rows] for k, v in data.items()})
     i = rows
     out = []
     for k in range(reps + 3):
-        for _ in range(3):
-            win.tele.append(data[i])
-            i += 1
-        win._dirty = True
+        win.model.extend_telemetry(**{c: v[i:i + 3] for c, v in data.items()})
+        i += 3
         t0 = time.perf_counter()
         win.redraw_all()  # plots and views: the worst case
-        for w in (win,) if whole else (win.f_plot, win.a_plot, win.r_plot):
+        for w in (win,) if whole else win.telemetry.plots:
             w.repaint()  # paint now, not at the next event-loop pass
         app.processEvents()  # and the deferred scene updates
         if k >= 3:  # the first redraws re-range the axes
@@ -170,7 +168,7 @@ def bench_plots(app, quick: bool, tmp: Path) -> None:
     _pump(app, 0.5)
     win._timer.stop()  # only the redraws we time
     reps = 20 if quick else 60
-    from sarco_gui.gui.windows.main_window import TELEMETRY_CAPACITY
+    from sarco_gui.view import TELEMETRY_CAPACITY
 
     short = _redraw_ms(app, win, 1000, reps)
     full = _redraw_ms(app, win, TELEMETRY_CAPACITY + 500, reps)  # full and wrapped
@@ -366,7 +364,7 @@ def bench_heartbeat(app, quick: bool, tmp: Path, paint_log: bool = False) -> Non
     last = [""]
 
     def until():
-        s = win.stage_label.text()
+        s = win.status.stage_label.text()
         if s != last[0]:
             last[0] = s
             stages.append((time.perf_counter(), s))

@@ -1,20 +1,16 @@
-"""Drawing helpers shared by the scanning and review windows (plots, arcs, the probe)."""
+"""Plot builders for the panels of ``gui/panels.py``: time plots, the scan plane, the
+ultrasound view, the fitted arcs (the probe's shape comes from ``core/kinematics.py``)."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
 
 __all__ = ["ARC_COLOURS", "FitItems", "arc_xy", "circle_xy", "fix_axes", "frame_rect",
-           "probe_outline",
            "scan_plane_view", "set_time_span", "time_plot", "ultrasound_view"]
 
 ARC_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f")
-PROBE_HALF_WIDTH_MM = 19.0  # the 38 mm linear array
-PROBE_LENGTH_MM = 30.0  # drawn length of the probe body along its axis
 
 
 def time_plot(title: str, ylabel: str, units: str | None = None) -> pg.PlotWidget:
@@ -105,38 +101,42 @@ def fix_axes(w: pg.PlotWidget) -> pg.PlotWidget:
 
 class FitItems:
     """The fitted arcs on a scan-plane view: the algebraic circle (dashed), each arc in its
-    colour with its centre marked (+, same colour), and the radius in the legend."""
+    colour with its centre marked (+, same colour), and the radius in the legend. There are
+    as many arc items as the fit shown has arcs."""
 
-    def __init__(self, view: pg.PlotWidget, n_arcs: int) -> None:
+    def __init__(self, view: pg.PlotWidget) -> None:
         self.view = view
         self.alg = view.plot([], [], pen=pg.mkPen("b", width=1, style=Qt.PenStyle.DashLine),
                              name="algebraic circle")
-        self.arcs, self.centres = [], []
-        for i in range(n_arcs):
-            colour = ARC_COLOURS[i % len(ARC_COLOURS)]
-            self.arcs.append(view.plot([], [], pen=pg.mkPen(colour, width=3),
-                                       name=f"arc {i + 1}"))
-            self.centres.append(view.plot([], [], pen=None, symbol="+", symbolSize=12,
-                                          symbolPen=pg.mkPen(colour, width=2),
-                                          symbolBrush=None))
+        self.arcs: list = []
+        self.centres: list = []
 
-    def remove(self) -> None:
-        for item in (self.alg, *self.arcs, *self.centres):
-            self.view.removeItem(item)
+    def _arc_items(self, n: int) -> None:
+        while len(self.arcs) > n:
+            self.view.removeItem(self.arcs.pop())  # and its legend entry
+            self.view.removeItem(self.centres.pop())
+        while len(self.arcs) < n:
+            colour = ARC_COLOURS[len(self.arcs) % len(ARC_COLOURS)]
+            self.arcs.append(self.view.plot([], [], pen=pg.mkPen(colour, width=3),
+                                            name=f"arc {len(self.arcs) + 1}"))
+            self.centres.append(self.view.plot([], [], pen=None, symbol="+", symbolSize=12,
+                                               symbolPen=pg.mkPen(colour, width=2),
+                                               symbolBrush=None))
 
     def show(self, fit: dict | None) -> None:
         """Draw a fit as stored (``FitRecord.fit`` / ``session.json`` ``fit``); None clears."""
         alg = (fit or {}).get("algebraic")
         self.alg.setData(*(circle_xy(alg["cx"], alg["cy"], alg["r"]) if alg else ([], [])))
         arcs = list((fit or {}).get("arcs", []))
+        self._arc_items(len(arcs))
         legend = self.view.getPlotItem().legend
-        for i, (item, centre) in enumerate(zip(self.arcs, self.centres, strict=True)):
-            arc = arcs[i] if i < len(arcs) else None
-            item.setData(*(arc_xy(arc) if arc else ([], [])))
-            centre.setData(*(([arc["cx"]], [arc["cy"]]) if arc else ([], [])))
+        for i, (arc, item, centre) in enumerate(zip(arcs, self.arcs, self.centres,
+                                                    strict=True)):
+            item.setData(*arc_xy(arc))
+            centre.setData([arc["cx"]], [arc["cy"]])
             label = legend.getLabel(item) if legend is not None else None
             if label is not None:
-                label.setText(f"arc {i + 1}" + (f" (R {arc['r']:.1f} mm)" if arc else ""))
+                label.setText(f"arc {i + 1} (R {arc['r']:.1f} mm)")
 
 
 def circle_xy(cx: float, cy: float, r: float, n: int = 361) -> tuple[np.ndarray, np.ndarray]:
@@ -148,15 +148,3 @@ def arc_xy(arc: dict, n: int = 120) -> tuple[np.ndarray, np.ndarray]:
     """Points of a fitted arc (angles like θ: clockwise from +y)."""
     a = np.radians(np.linspace(arc["start_deg"], arc["end_deg"], n))
     return arc["cx"] + arc["r"] * np.sin(a), arc["cy"] + arc["r"] * np.cos(a)
-
-
-def probe_outline(r_mm: float, theta_deg: float, psi_deg: float) -> tuple[list, list]:
-    """The probe in the scan plane: its 38 mm face at radius r on the arch, tilted by ψ."""
-    phi = math.radians(theta_deg + psi_deg)
-    x, y = r_mm * math.sin(math.radians(theta_deg)), r_mm * math.cos(math.radians(theta_deg))
-    ux, uy = math.cos(phi), -math.sin(phi)  # across the array
-    ax, ay = math.sin(phi), math.cos(phi)  # along the probe axis, away from the subject
-    w, length = PROBE_HALF_WIDTH_MM, PROBE_LENGTH_MM
-    xs = [x - w * ux, x + w * ux, x + w * ux + length * ax, x - w * ux + length * ax, x - w * ux]
-    ys = [y - w * uy, y + w * uy, y + w * uy + length * ay, y - w * uy + length * ay, y - w * uy]
-    return xs, ys

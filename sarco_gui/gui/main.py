@@ -16,6 +16,7 @@ from sarco_gui.config import Config, load_config
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
 from sarco_gui.settings import default_settings_path, load_settings
+from sarco_gui.vocabulary import Outcome
 
 
 def freeze_startup_objects() -> None:
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         QTimer.singleShot(300, finish)
     rc = app.exec()
     if opts.autostart and opts.quit_when_done:
-        return 0 if win.outcome and win.outcome[0] == "done" else 1
+        return 0 if win.outcome and win.outcome[0] == Outcome.DONE else 1
     return rc
 
 

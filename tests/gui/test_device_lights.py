@@ -1,9 +1,12 @@
-"""The device lights name the device a message is about (messages as the drivers and the engine
-write them)."""
+"""The device lights show the view model's lights: a fault turns the light of the device its
+``device`` field names red; only a fault without one falls back to the port in its message."""
 
 import pytest
 
+from sarco_gui import records as R
 from sarco_gui.gui.widgets.device_lights import DeviceLights
+from sarco_gui.view import ScanView
+from sarco_gui.vocabulary import DeviceKind, FaultKind
 
 STATUSES = [
     {"device": "motion controller", "transport": "/dev/pts/0", "ok": True,
@@ -16,43 +19,63 @@ STATUSES = [
 ]
 
 
-@pytest.mark.parametrize("message, key", [
-    ("no data from the force sensor for 0.20 s (limit 0.1 s)", "force"),
-    ("no data from the motion controller for 0.31 s (limit 0.1 s)", "motion"),
-    ("no data from the ultrasound for 0.50 s (limit 0.35 s)", "ultrasound"),
-    ("motion controller fault E_OVERCURRENT", "motion"),
-    ("motion controller line /dev/pts/0 lost: device reports readiness to read but returned "
-     "no data", "motion"),
-    ("calibrating the force sensor: axes still moving after 20 s", "motion"),
-    ("no force readings in the last 0.5 s from /dev/pts/1", "force"),
-    ("cannot write to /dev/pts/1: [Errno 5] Input/output error", "force"),
-    ("no depth frame from camera 123456 within 5 s", "camera"),
-    ("no OpenIGTLink server at 127.0.0.1:18944 (connection refused)", "ultrasound"),
-    ("motion controller: cannot open serial port /tmp/x: [Errno 2] could not open port "
-     "/tmp/x: [Errno 2] No such file or directory: '/tmp/x'", "motion"),
-    ("force/torque sensor: cannot open serial port /tmp/x: [Errno 2] No such file or "
-     "directory: '/tmp/x'", "force"),
+@pytest.fixture
+def lights(qtbot):
+    model = ScanView()
+    widget = DeviceLights(model, "simulated device")
+    qtbot.addWidget(widget)
+    model.feed(R.SessionStarted(0.0, "s1", {"devices": STATUSES}))
+    widget.refresh()
+    return model, widget
+
+
+def _faulty(widget) -> list[str]:
+    return [k for k, v in widget.states.items() if v == "fault"]
+
+
+@pytest.mark.parametrize("message, device", [
+    # the wording no longer matters: "calibrating the force sensor" is about the axes
+    ("calibrating the force sensor: axes still moving after 20 s", DeviceKind.MOTION),
+    ("no data from the motion controller for 0.31 s (limit 0.1 s)", DeviceKind.MOTION),
+    ("no force readings in the last 0.5 s", DeviceKind.FORCE),
+    ("no depth frame from camera 123456 within 5 s", DeviceKind.CAMERA),
+    ("no OpenIGTLink server at 127.0.0.1:18944 (connection refused)", DeviceKind.ULTRASOUND),
 ])
-def test_a_message_is_put_on_its_device(qtbot, message, key):
-    lights = DeviceLights("simulated device")
-    qtbot.addWidget(lights)
-    lights.show_statuses(STATUSES)
-    assert lights.fault(message) == key
-    assert lights.states[key] == "fault"
-    assert [k for k, v in lights.states.items() if v == "fault"] == [key]
+def test_a_fault_lights_the_device_it_names(lights, message, device):
+    model, widget = lights
+    assert set(widget.states.values()) == {"ok"}
+    model.feed(R.FaultRecord(5.0, FaultKind.DEVICE, message, "retracted", device))
+    widget.refresh()
+    assert _faulty(widget) == [device]
+    assert message in widget.labels[device].text()
+
+
+def test_without_a_device_the_port_in_the_message_decides(lights):
+    model, widget = lights
+    model.feed(R.FaultRecord(5.0, FaultKind.ERROR, "cannot write to /dev/pts/1: [Errno 5] "
+                             "Input/output error", "retracted"))
+    widget.refresh()
+    assert _faulty(widget) == [DeviceKind.FORCE]
+    model.feed(R.FaultRecord(6.0, FaultKind.INTERNAL, "the scan process ended unexpectedly "
+                             "(exit code -9)", "check the probe before moving the subject"))
+    assert not widget.refresh()  # no device, no port: no light changes
+    assert _faulty(widget) == [DeviceKind.FORCE]
 
 
 def test_lights_follow_the_scan(qtbot):
-    lights = DeviceLights("simulated device")
-    qtbot.addWidget(lights)
-    assert set(lights.states.values()) == {"off"}
-    lights.show_statuses([{"device": "motion controller", "ok": True, "state": "ok (v1)"},
-                          {"device": "force/torque sensor", "ok": False,
-                           "state": "FAILED: no such port"}])
-    assert lights.states == {"motion": "ok", "force": "fault", "camera": "off",
+    model = ScanView()
+    widget = DeviceLights(model, "simulated device")
+    qtbot.addWidget(widget)
+    assert set(widget.states.values()) == {"off"} and set(widget.states) == set(DeviceKind)
+    model.feed(R.SessionStarted(0.0, "s1", {"devices": [
+        {"device": "motion controller", "ok": True, "state": "ok (v1)"},
+        {"device": "force/torque sensor", "ok": False, "state": "FAILED: no such port"}]}))
+    assert widget.refresh()
+    assert widget.states == {"motion": "ok", "force": "fault", "camera": "off",
                              "ultrasound": "off"}
-    assert lights.fault("no data from the ultrasound for 0.50 s") == "ultrasound"
-    assert "0.50 s" in lights.labels["ultrasound"].text()
-    assert lights.fault("fit implausible, no contact made") is None
-    lights.reset()
-    assert set(lights.states.values()) == {"off"}
+    assert "FAILED: no such port" in widget.labels[DeviceKind.FORCE].text()
+    model.feed(R.FaultRecord(1.0, FaultKind.FIT_IMPLAUSIBLE, "fit implausible", "no contact"))
+    assert not widget.refresh()
+    model.reset()
+    widget.refresh()
+    assert set(widget.states.values()) == {"off"}

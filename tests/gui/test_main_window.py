@@ -65,3 +65,52 @@ def test_skipped_live_updates_are_reported_once_the_scan_process_ends(qtbot, tmp
         "session has every record)")
     win.redraw_all()  # said once
     assert win.statusBar().currentMessage().count("skipped") == 1
+
+
+def test_an_unknown_phantom_is_refused_before_any_window_opens(capsys):
+    with pytest.raises(SystemExit):
+        parse_gui_args(["--phantom", "watermelon"])
+    assert "unknown phantom 'watermelon'" in capsys.readouterr().err
+    assert parse_gui_args([]).phantom is None  # the configured phantom
+
+
+def test_a_scan_that_ends_says_what_it_recorded_and_offers_the_review(qtbot, tmp_path,
+                                                                      scanned_session):
+    import shutil
+
+    from PySide6.QtCore import Qt
+
+    from sarco_gui import records as R
+    from sarco_gui.gui.widgets.status import recorded_text
+    from sarco_gui.runner import ScanLauncher
+    from sarco_gui.store.summary import summarize
+
+    folder = tmp_path / scanned_session.name
+    shutil.copytree(scanned_session, folder)
+    win = MainWindow(Config(), parse_gui_args(["--sessions-dir", str(tmp_path)]))
+    qtbot.addWidget(win)
+    win.show()
+    win.launcher = ScanLauncher(Config(), tmp_path)  # as if it had run: never started
+    win.launcher.folder = folder
+    with qtbot.waitSignal(win.scan_finished) as sig:
+        win.on_record(R.SessionClosed(99.0, "done", "scan complete"))
+    assert sig.args == ["done"]
+    s = summarize(folder)
+    assert win.summary.text.text() == recorded_text(s)
+    assert win.summary.text.text().splitlines() == [
+        "done: scan complete",
+        f"{s['n_frames']} frames over θ {s['theta_range_deg'][0]:.1f} … "
+        f"{s['theta_range_deg'][1]:.1f}°",
+        f"radial force in the sweep {s['force']['mean_n']:.2f} ± {s['force']['sd_n']:.2f} N"]
+    qtbot.mouseClick(win.summary.review_btn, Qt.MouseButton.LeftButton)
+    review = win.review_windows[-1]
+    qtbot.addWidget(review)
+    assert review.isVisible() and review.data.folder == folder
+
+
+def test_the_summary_of_a_session_without_frames_or_force():
+    from sarco_gui.gui.widgets.status import recorded_text
+
+    s = {"state": "fault", "reason": "no contact", "n_frames": 0, "theta_range_deg": None,
+         "force": {"mean_n": None, "sd_n": None}}
+    assert recorded_text(s) == "fault: no contact\n0 frames"

@@ -87,7 +87,7 @@ def test_the_scanning_window_sets_its_time_span_and_scrolls(qtbot, tmp_path):
                                             2.0, 2.5, 2.5))
             k += 1
         win.redraw_all()
-        for p in (win.f_plot, win.a_plot, win.r_plot):
+        for p in win.telemetry.plots:
             vb = p.getPlotItem().getViewBox()
             assert not vb.autoRangeEnabled()[0]
             assert vb.viewRange()[0] == pytest.approx(span)

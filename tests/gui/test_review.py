@@ -70,8 +70,8 @@ def test_review_scrubs_frames_with_cursor_and_probe_pose(qtbot, session):
     qtbot.keyClick(win.slider, Qt.Key.Key_End)
     assert win.index == n - 1
     fr = win.data.frames
-    assert win.cursors[0].value() == pytest.approx(fr["t_s"][n - 1])
-    xs, ys = win.probe_item.getData()
+    assert win.telemetry.cursors[0].value() == pytest.approx(fr["t_s"][n - 1])
+    xs, ys = win.scan_plane.probe_item.getData()
     th = np.radians(fr["theta_deg"][n - 1])
     face_centre = ((xs[0] + xs[1]) / 2, (ys[0] + ys[1]) / 2)
     assert face_centre == pytest.approx((fr["r_mm"][n - 1] * np.sin(th),
@@ -86,12 +86,12 @@ def test_review_scrubs_frames_with_cursor_and_probe_pose(qtbot, session):
     assert not win._play.isActive()
     # the force plot starts at the sensor's calibration: compensated, in air, about 0 N
     cal = win.data.meta["calibration"]["force"]["t_s"]
-    ts, fs = win.f_curve.getData()
+    ts, fs = win.telemetry.f_curve.getData()
     assert ts[0] > cal and abs(fs[0]) < 1.0 and abs(fs).max() < 10.0
     # the scan-plane view: the fitted arcs with their centres
     arcs = win.data.fit["arcs"]
-    assert len(win.fit_items.centres) == len(arcs) > 0
-    assert [tuple(c.getData()[i][0] for i in (0, 1)) for c in win.fit_items.centres] == [
+    assert len(win.scan_plane.fit_items.centres) == len(arcs) > 0
+    assert [tuple(c.getData()[i][0] for i in (0, 1)) for c in win.scan_plane.fit_items.centres] == [
         (a["cx"], a["cy"]) for a in arcs]
 
 
@@ -241,5 +241,5 @@ def test_force_before_the_calibration_is_not_plotted(qtbot, session):
     meta["calibration"]["force"]["t_s"] = raw - 1e-12  # as the engine's clock had it
     (session / "session.json").write_text(json.dumps(meta))
     win = _review(qtbot, session)
-    ts, fs = win.f_curve.getData()
+    ts, fs = win.telemetry.f_curve.getData()
     assert ts[0] > raw and fs.min() > -3.0

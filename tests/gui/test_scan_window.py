@@ -11,6 +11,8 @@ from sarco_gui import records as R
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config
 from sarco_gui.gui.windows.main_window import MainWindow
+from sarco_gui.store.summary import summarize
+from sarco_gui.vocabulary import State
 
 
 def _window(qtbot, tmp_path, **scan):
@@ -37,24 +39,31 @@ def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
         qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
         assert not win.start_btn.isEnabled() and win.estop_btn.isEnabled()
     assert sig.args == ["done"]
-    assert win.state_label.text() == "Done" and win.progress.value() == 1000
+    assert win.status.state_label.text() == "Done" and win.status.progress.value() == 1000
     sessions = list(tmp_path.iterdir())
     assert len(sessions) == 1 and "S-001" in sessions[0].name
-    assert (sessions[0] / "session.json").exists() and len(win.tele) > 1000
-    force = win.tele.view()[:, 4]  # plotted only once the sensor is calibrated
+    assert (sessions[0] / "session.json").exists() and len(win.model.telemetry) > 1000
+    force = win.model.columns("force_n")[0]  # plotted only once the sensor is calibrated
     assert math.isnan(force[0]) and abs(force[-1]) < 1.0
     assert win.start_btn.isEnabled()
     assert win.device_lights.states == dict.fromkeys(
         ("motion", "force", "camera", "ultrasound"), "ok")
     # the scan-plane view shows each fitted arc with its centre and radius
     fit = json.loads((sessions[0] / "session.json").read_text())["fit"]
-    legend = win.arc_view.getPlotItem().legend
-    for arc, item, centre in zip(fit["arcs"], win.fit_items.arcs, win.fit_items.centres,
-                                 strict=True):
+    legend = win.scan_plane.view.getPlotItem().legend
+    items = win.scan_plane.fit_items
+    for arc, item, centre in zip(fit["arcs"], items.arcs, items.centres, strict=True):
         assert list(centre.getData()[0]) == [arc["cx"]] and list(centre.getData()[1]) == [
             arc["cy"]]
         assert f"R {arc['r']:.1f} mm" in legend.getLabel(item).text
         assert len(item.getData()[0]) > 10
+    # what was recorded, and the way to review it
+    s = summarize(sessions[0])
+    assert win.summary.isVisible() and f"{s['n_frames']} frames over θ" in win.summary.text.text()
+    qtbot.mouseClick(win.summary.review_btn, Qt.MouseButton.LeftButton)
+    review = win.review_windows[-1]
+    qtbot.addWidget(review)
+    assert review.data.folder == sessions[0] and review.model.n_frames == s["n_frames"]
     win.save_screenshot(tmp_path / "shot.png")
 
 
@@ -62,14 +71,14 @@ def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
 def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
     win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
+    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
     with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
         if how == "button":
             qtbot.mouseClick(win.estop_btn, Qt.MouseButton.LeftButton)
         else:
             qtbot.keyClick(win, Qt.Key.Key_Escape)
     assert sig.args == ["emergency-stop"], win.outcome
-    assert win.state_label.text() == "EmergencyStop"
+    assert win.status.state_label.text() == "EmergencyStop"
     assert "retracted" in win.outcome[1]
 
 
@@ -83,9 +92,9 @@ def test_pause_and_resume_from_the_button_and_the_shortcut(qtbot, tmp_path, how)
         else:
             qtbot.keyClick(win, Qt.Key.Key_P, Qt.KeyboardModifier.ControlModifier)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
+    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
     press()
-    qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
+    qtbot.waitUntil(lambda: win.state == State.PAUSED, timeout=60_000)
     assert win.pause_btn.text() == "Resume"
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
         press()
@@ -107,6 +116,21 @@ def test_devices_that_cannot_open_are_reported_and_nothing_is_left_running(qtbot
     assert "no-such-port" in win.device_lights.labels["motion"].text()
     assert win.start_btn.isEnabled()
     assert list((tmp_path / "sessions").iterdir()) == []  # no empty session folder
+    assert not win.summary.isVisible()  # nothing was recorded
+
+
+def test_the_phantom_option_reaches_the_scan_process(qtbot, tmp_path):
+    """``--phantom`` goes from the window to the scan process's devices: a phantom the twin
+    does not have is refused there (a known one would only show after a whole scan)."""
+    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max",
+                           "--phantom", "thigh"])
+    assert opts.phantom == "thigh"
+    win = MainWindow(Config(), dataclasses.replace(opts, phantom="no-such-phantom"))
+    qtbot.addWidget(win)
+    with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
+        qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
+    assert sig.args == ["fault"]
+    assert "unknown phantom 'no-such-phantom'" in win.message.text()
 
 
 def test_a_window_that_goes_away_mid_sweep_aborts_the_scan_and_retracts(qtbot, tmp_path):
@@ -115,7 +139,7 @@ def test_a_window_that_goes_away_mid_sweep_aborts_the_scan_and_retracts(qtbot, t
 
     win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
+    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
     folder = win.launcher.folder
     win.launcher._conn.close()  # as if the window's process had crashed
     win.launcher.wait(120)
@@ -142,7 +166,7 @@ def test_a_scan_that_cannot_write_its_session_says_why(qtbot, tmp_path, monkeypa
     with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
         qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     assert sig.args == ["fault"]
-    assert "FileExistsError" in win.stage_label.text() and win.start_btn.isEnabled()
+    assert "FileExistsError" in win.status.stage_label.text() and win.start_btn.isEnabled()
 
 
 def test_a_window_that_stops_answering_pauses_the_scan(qtbot, tmp_path):
@@ -154,13 +178,13 @@ def test_a_window_that_stops_answering_pauses_the_scan(qtbot, tmp_path):
     seen = []
     win.bridge.record.connect(seen.append)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: _engine_in(win, "Sweep"), timeout=300_000)
+    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
     time.sleep(3.5)  # the GUI thread does nothing: no heartbeat
-    qtbot.waitUntil(lambda: win.state == "Paused", timeout=60_000)
+    qtbot.waitUntil(lambda: win.state == State.PAUSED, timeout=60_000)
     assert "the window did not respond for" in win.message.text()
     assert win.pause_btn.text() == "Resume"
-    paused = next(r for r in seen if isinstance(r, R.StateChanged) and r.new == "Paused")
-    assert paused.old == "Sweep"
+    paused = next(r for r in seen if isinstance(r, R.StateChanged) and r.new == State.PAUSED)
+    assert paused.old == State.SWEEP
     # the probe was lifted off the skin (r + 10 mm) before the engine said Paused
     r = [(t.t_s, t.r_mm) for t in seen if isinstance(t, R.TelemetryRecord)
          and paused.t_s - 3.0 <= t.t_s <= paused.t_s]

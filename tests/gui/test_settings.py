@@ -33,7 +33,10 @@ def test_settings_are_saved_and_come_back_next_run(qtbot, tmp_path):
     dlg.sessions.setText(str(tmp_path / "my sessions"))
     dlg.accept()
     assert win.config.scan.force_setpoint_n == pytest.approx(3.2)
-    assert len(win.fit_items.arcs) == 3 and len(win.fit_items.centres) == 3
+    # the view model has the new settings, and the 3D view's colour key follows it
+    assert win.model.config is win.config and win.model.config.fit.n_arcs == 3
+    win.redraw_all()
+    assert win.cloud_panel.view.angles_deg == (-30.0, -20.0, -10.0, 0.0, 10.0)
 
     again = _win(qtbot, tmp_path)  # the next run
     c = again.config

@@ -25,14 +25,11 @@ from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QLabel, QSizePolicy, QVBoxLayout, QWidget
 
 from sarco_gui.config import CaptureConfig
-from sarco_gui.core.kinematics import probe_pose
+from sarco_gui.core.kinematics import ProbePose, probe_pose, probe_wireframe
 
 __all__ = ["CloudView3D", "angle_colours"]
 
-PROBE_WIDTH_MM = 38.0  # linear array
-PROBE_LENGTH_MM = 30.0  # drawn along the probe axis, as in the 2D view
-PROBE_THICK_MM = 10.0  # elevation (along z)
-PROBE_AXIS_MM = 80.0  # the axis line drawn from the face centre, away from the skin
+FRAME_MARGIN = 1.08  # the framed scene fills this much less than the whole view
 ARC_COLOURS = ((0.18, 0.49, 0.20, 1.0), (0.94, 0.42, 0.0, 1.0), (0.42, 0.11, 0.60, 1.0),
                (0.0, 0.51, 0.56, 1.0))
 NEUTRAL = (0.75, 0.75, 0.75, 1.0)  # merged points without a capture angle
@@ -104,6 +101,21 @@ def _pick(n: int, k: int) -> np.ndarray | slice:
     if k >= n:
         return slice(None)
     return np.linspace(0, n - 1, k).astype(np.int64)
+
+
+def _framing_distance(pts: np.ndarray, opts: dict, width: int, height: int) -> float:
+    """How far the camera must be from the centre to see every point (GL coordinates relative
+    to the centre): pyqtgraph's ``fov`` is the horizontal angle, its camera sits at azimuth
+    and elevation on a sphere around the centre, and a point nearer the camera needs more room.
+    """
+    e, a = math.radians(opts["elevation"]), math.radians(opts["azimuth"])
+    toward = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    up = np.array([-math.sin(e) * math.cos(a), -math.sin(e) * math.sin(a), math.cos(e)])
+    right = np.cross(up, toward)
+    tan_h = math.tan(math.radians(opts["fov"]) / 2)
+    tan_v = tan_h * max(height, 1) / max(width, 1)
+    need = np.maximum(np.abs(pts @ right) / tan_h, np.abs(pts @ up) / tan_v) + pts @ toward
+    return float(max(need.max(), 1.0) * FRAME_MARGIN)
 
 
 class CloudView3D(QWidget):
@@ -252,23 +264,6 @@ class CloudView3D(QWidget):
         self._refresh_points()
         return int(ok.sum())
 
-    def show_camera_cloud(self, theta_deg: float, points_cam_mm, z_mm: float, hand_eye,
-                          max_radius_mm: float | None = None) -> int:
-        """Add a camera-frame cloud as the engine's ``CloudRecord`` carries it: invalid pixels
-        (0, 0, 0) dropped, thinned to ``max_points`` before the transform (so a
-        full-resolution cloud costs a few ms), then into the robot frame with the hand-eye
-        calibration; points farther than ``max_radius_mm`` from the arch axis (the bed, the
-        room) are left out."""
-        from sarco_gui.core.frames import apply, camera_pose
-
-        pts, _ = _as_points(points_cam_mm, "show_camera_cloud")
-        pts = pts[np.any(pts != 0, axis=1)]
-        pts = apply(camera_pose(theta_deg, hand_eye, z_mm), pts[_pick(len(pts),
-                                                                        self.max_points)])
-        rmax = CaptureConfig().max_radius_mm if max_radius_mm is None else max_radius_mm
-        pts = pts[pts[:, 0] ** 2 + pts[:, 1] ** 2 <= rmax * rmax]
-        return self.add_cloud(theta_deg, pts)
-
     def _budgets(self) -> list[int]:
         sizes = [len(p) for p, _ in self._entries]
         total = sum(sizes)
@@ -302,20 +297,30 @@ class CloudView3D(QWidget):
         self._n_shown = len(p)
         self._scatter.setData(pos=p, color=c, size=self.point_size)
         if len(p) and not self._centred:
-            self.centre_camera()
+            self.frame_scene()
 
-    def centre_camera(self) -> None:
-        """Look at the middle of the displayed points."""
-        if self.view is None or not self._entries:
-            return
+    def frame_scene(self) -> bool:
+        """Aim the camera at the middle of everything drawn (clouds, arcs, probe) from as
+        close as keeps it all in view, from the camera's present direction (an operator who
+        turned the scene keeps the turn). Whether there was anything to frame."""
+        parts = [p[:: max(1, len(p) // 2000)] for p, _ in self._entries]
+        parts += list(self._arcs) + ([self._probe] if self._probe is not None else [])
+        parts = [p for p in parts if len(p)]
+        if self.view is None or not parts:
+            return False
         from pyqtgraph import Vector
 
-        m = np.concatenate([p[:: max(1, len(p) // 2000)] for p, _ in self._entries]).mean(0)
-        self.view.opts["center"] = Vector(float(m[0]), float(-m[2]), float(m[1]))
+        robot = np.concatenate(parts).astype(np.float64)
+        gl = np.column_stack([robot[:, 0], -robot[:, 2], robot[:, 1]])  # as _robot_item
+        centre = (gl.min(0) + gl.max(0)) / 2
+        self.view.opts["center"] = Vector(*(float(c) for c in centre))
+        self.view.opts["distance"] = _framing_distance(gl - centre, self.view.opts,
+                                                       self.view.width(), self.view.height())
         self._grid.resetTransform()
-        self._grid.translate(0, float(-m[2]), -150)
+        self._grid.translate(0, float(centre[1]), -150)
         self._centred = True
         self.view.update()
+        return True
 
     def set_fit(self, fit: dict, z_mm: float) -> None:
         """Draw the fitted arcs (``FitRecord.fit``) in the scan plane z = ``z_mm``."""
@@ -354,38 +359,28 @@ class CloudView3D(QWidget):
         return list(self._arcs)
 
     def set_probe(self, r_mm: float, theta_deg: float, psi_deg: float, z_mm: float) -> None:
-        """Show the probe at the axis positions (docs/frames.md, core/kinematics.py): a box of
-        the 38 mm array on the face, 30 mm up its axis, and the axis line. Non-finite values
-        hide the probe (a telemetry gap must not stop the GUI). Each call schedules a GL
-        redraw: call it from the window's redraw timer, not once per 100 Hz telemetry row."""
+        """Show the probe at the axis positions (docs/frames.md): its wireframe from
+        :func:`~sarco_gui.core.kinematics.probe_wireframe`. Non-finite values hide the probe
+        (a telemetry gap must not stop the GUI). Each call schedules a GL redraw: call it
+        from the window's redraw timer, not once per 100 Hz telemetry row."""
         vals = (r_mm, theta_deg, psi_deg, z_mm)
         if not all(math.isfinite(float(x)) for x in vals):
-            self._probe = None
+            self.set_probe_pose(None)
         else:
-            self._probe = self._probe_segments(*(float(x) for x in vals))
+            self.set_probe_pose(probe_pose(float(theta_deg), float(r_mm), float(psi_deg),
+                                           float(z_mm)))
+
+    def set_probe_pose(self, pose: ProbePose | None) -> None:
+        """Show the probe at ``pose`` (None, or a pose with a non-finite value, hides it)."""
+        ok = pose is not None and all(math.isfinite(v) for v in (
+            pose.x_mm, pose.y_mm, pose.z_mm, pose.axis_deg))
+        self._probe = probe_wireframe(pose).astype(np.float32) if ok else None
         if self.view is not None:
             if self._probe is None:
                 self._probe_item.setVisible(False)
             else:
                 self._probe_item.setData(pos=self._probe)
                 self._probe_item.setVisible(True)
-
-    @staticmethod
-    def _probe_segments(r_mm, theta_deg, psi_deg, z_mm) -> np.ndarray:
-        p = probe_pose(theta_deg, r_mm, psi_deg, z_mm)
-        c = np.array([p.x_mm, p.y_mm, p.z_mm])
-        ux, uy = p.across
-        ax, ay = p.axis
-        u = np.array([ux, uy, 0.0]) * PROBE_WIDTH_MM / 2
-        a = np.array([ax, ay, 0.0])
-        e = np.array([0.0, 0.0, PROBE_THICK_MM / 2])
-        corners = [c + su * u + sa * a * PROBE_LENGTH_MM + se * e
-                   for sa in (0, 1) for su in (-1, 1) for se in (-1, 1)]  # index 4sa+2su+se
-        edges = [(i, j) for i in range(8) for j in range(i + 1, 8)
-                 if bin(i ^ j).count("1") == 1]  # the 12 box edges
-        seg = [corners[k] for ij in edges for k in ij]
-        seg += [c, c + a * PROBE_AXIS_MM]
-        return np.asarray(seg, np.float32)
 
     def probe_segments(self) -> np.ndarray | None:
         """The probe as drawn: pairs of (x, y, z) end points, or None when hidden."""

@@ -1,18 +1,15 @@
 """The scanning window: subject and operator, Start / Pause / Abort / EMERGENCY STOP, the state
-and progress, device status, and the live panels (scan-plane view with the fitted arcs and the
-probe, r / θ ψ / Fr plots, the live ultrasound frame).
+and progress, device status, the live panels (3D view, scan plane with the fitted arcs and the
+probe, the ultrasound frame, Fr / θ ψ / r plots) and, when a scan ends, what it recorded.
 
-Fed only by engine records through :class:`EngineBridge`; the record slot only appends to ring
-buffers, and a 40 Hz timer redraws one group of panels per tick.
+Fed only by engine records through :class:`EngineBridge` into a :class:`ScanView` (the record
+slot only updates the model), and a 40 Hz timer redraws one group of panels per tick from it.
 """
 
 from __future__ import annotations
 
-import math
-import time
 from pathlib import Path
 
-import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPoint, QRect, Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QPainter, QShortcut
@@ -23,7 +20,6 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QMainWindow,
-    QProgressBar,
     QPushButton,
     QSplitter,
     QVBoxLayout,
@@ -34,29 +30,19 @@ from sarco_gui import __version__
 from sarco_gui import records as R
 from sarco_gui.app import GuiOptions, resolve_sessions_dir
 from sarco_gui.config import Config
+from sarco_gui.errors import SarcoError
 from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
-from sarco_gui.gui.drawing import (
-    FitItems,
-    frame_rect,
-    probe_outline,
-    scan_plane_view,
-    set_time_span,
-    time_plot,
-    ultrasound_view,
-)
-from sarco_gui.gui.ring import RingBuffer
+from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, UltrasoundPanel
 from sarco_gui.gui.views.cloud3d import CloudView3D
 from sarco_gui.gui.widgets.device_lights import DeviceLights
+from sarco_gui.gui.widgets.status import StatusPanel, SummaryBox, set_text
 from sarco_gui.runner import ScanLauncher
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
+from sarco_gui.view import ScanView, Topic, Versions
+from sarco_gui.vocabulary import State
 
 __all__ = ["MainWindow", "save_screenshot"]
-
-
-def _set_text(label: QLabel, text: str) -> None:
-    if label.text() != text:  # an unchanged label still repaints
-        label.setText(text)
 
 
 def save_screenshot(widget: QWidget, path: Path) -> None:
@@ -77,12 +63,14 @@ def save_screenshot(widget: QWidget, path: Path) -> None:
     if not pix.save(str(path)):
         raise OSError(f"could not save screenshot to {path}")
 
-TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry
+
 LIVE_3D_POINTS = 40_000  # points drawn in the live 3D view (software OpenGL: ~25 ms a frame)
 LIVE_SPAN_S = 120.0  # the telemetry plots show the last two minutes (a whole sweep and more)
-DEVICE_FAULTS = ("watchdog", "device")  # fault kinds that are about a device (its light: red)
+PROBE_3D_INTERVAL_S = 0.2  # the live 3D probe moves at most 5 times a second
 HEARTBEAT_MS = 250  # the scan pauses if the window is silent for scan.window_timeout_s
-WORKSPACE_MM = 210.0  # half-width of the scan-plane view before a fit (r reaches 185 mm)
+# records that change the status group: shown at once (rare); progress waits for the timer
+_STATUS_RECORDS = (R.StateChanged, R.SessionStarted, R.WarningRecord, R.FaultRecord,
+                   R.SessionClosed)
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
 
 
@@ -100,21 +88,11 @@ class MainWindow(QMainWindow):
         self.review_windows: list = []
         self.launcher: ScanLauncher | None = None
         self.outcome: tuple[str, str] | None = None
-        self.state = "Idle"
+        self.model = ScanView(config)
+        self._messages = Versions(self.model, Topic.MESSAGES)
         self.bridge = EngineBridge(self)
         self.bridge.connect_to(self.on_record)
-        self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)  # t, r, θ, ψ, F, set point
-        self._frame = None
-        self._fit = None
-        self._dirty = False
-        self._z_mm = config.capture.scan_z_mm
-        self._progress: R.ProgressRecord | None = None
-        self._probe_3d_last: tuple[float, float, float, float] | None = None
-        self._us_geometry: tuple | None = None
-        self._calibrated = False
         self._phase = 0
-        self._pose: tuple[float, float, float] | None = None  # for the 2D view, then None
-        self._pose_3d: tuple[float, float, float] | None = None  # for the 3D view, then None
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
         self.resize(1400, 900)
@@ -127,8 +105,39 @@ class MainWindow(QMainWindow):
         self._alive.timeout.connect(self._heartbeat)
         self._alive.start(HEARTBEAT_MS)
 
+    @property
+    def state(self) -> State:
+        """The engine's state as this window last drew it."""
+        return self.model.state
+
     # --- layout -------------------------------------------------------------------------------
     def _build(self, device: str) -> None:
+        left = self._controls(device)
+        m = self.model
+        self.cloud_panel = CloudPanel(m, max_points=LIVE_3D_POINTS,
+                                      probe_interval_s=PROBE_3D_INTERVAL_S)
+        self.cloud_panel.setMinimumHeight(220)
+        self.scan_plane = ScanPlanePanel(m)
+        self.us_panel = UltrasoundPanel(m)
+        self.telemetry = TelemetryPanel(m, span_s=LIVE_SPAN_S)
+        views = QSplitter(Qt.Orientation.Vertical)
+        views.addWidget(self.cloud_panel)
+        views.addWidget(self.scan_plane)
+        views.setSizes([420, 480])
+        split = QSplitter(Qt.Orientation.Horizontal)
+        for w in (views, self.us_panel, self.telemetry):
+            split.addWidget(w)
+        split.setSizes([420, 340, 400])
+        body = QWidget()
+        h = QHBoxLayout(body)
+        h.addWidget(left)
+        h.addWidget(split, 1)
+        self.setCentralWidget(body)
+        self._set_buttons(running=False)
+        self.statusBar().showMessage(f"Ready — {device}; sessions go to "
+                                     f"{self.sessions_dir}")
+
+    def _controls(self, device: str) -> QWidget:
         left = QWidget()
         lv = QVBoxLayout(left)
         who = QGroupBox("Subject")
@@ -147,13 +156,8 @@ class MainWindow(QMainWindow):
         self.estop_btn.setMinimumHeight(80)
         self.estop_btn.setStyleSheet("background: #c62828; color: white; font-size: 15pt; "
                                      "font-weight: bold;")
-        for b in (self.start_btn, self.pause_btn, self.abort_btn):
+        for b in (self.start_btn, self.pause_btn, self.abort_btn, self.estop_btn):
             lv.addWidget(b)
-        self.settings_btn = QPushButton("Settings …")
-        self.review_btn = QPushButton("Review sessions …")
-        self.settings_btn.clicked.connect(self.open_settings)
-        self.review_btn.clicked.connect(self.open_browser)
-        lv.addWidget(self.estop_btn)
         self.start_btn.clicked.connect(self.start_scan)
         self.pause_btn.clicked.connect(self.toggle_pause)
         self.abort_btn.clicked.connect(self.abort_scan)
@@ -162,89 +166,25 @@ class MainWindow(QMainWindow):
         QShortcut(QKeySequence("Ctrl+P"), self, self.toggle_pause)
         self.pause_btn.setToolTip("Lift the probe off and wait (Ctrl+P); again to resume")
         self.estop_btn.setToolTip("Stop every axis at once and retract (Esc)")
-        status = QGroupBox("Status")
-        sv = QVBoxLayout(status)
-        self.state_label = QLabel("Idle")
-        self.state_label.setStyleSheet("font-size: 15pt; font-weight: bold;")
-        self.stage_label = QLabel("Ready")
-        self.stage_label.setWordWrap(True)
-        self.progress = QProgressBar()
-        self.progress.setRange(0, 1000)
-        self.remaining = QLabel("")
-        for w in (self.state_label, self.stage_label, self.progress, self.remaining):
-            sv.addWidget(w)
-        lv.addWidget(status)
-        self.device_lights = DeviceLights(device)
+        self.status = StatusPanel(self.model)
+        lv.addWidget(self.status)
+        self.device_lights = DeviceLights(self.model, device)
         lv.addWidget(self.device_lights)
         self.message = QLabel("")
         self.message.setWordWrap(True)
         lv.addWidget(self.message)
+        self.summary = SummaryBox()
+        self.summary.review.connect(self.open_review)
+        lv.addWidget(self.summary)
         lv.addStretch(1)
+        self.settings_btn = QPushButton("Settings …")
+        self.review_btn = QPushButton("Review sessions …")
+        self.settings_btn.clicked.connect(self.open_settings)
+        self.review_btn.clicked.connect(self.open_browser)
         lv.addWidget(self.settings_btn)
         lv.addWidget(self.review_btn)
         left.setMaximumWidth(330)
-
-        self.arc_view = scan_plane_view()
-        # a fixed range (the workspace, then the fitted circle): a moving probe must not make
-        # the view re-range, re-lay out its axes and repaint everything 30 times a second
-        self.arc_view.disableAutoRange()
-        self.arc_view.setRange(xRange=(-WORKSPACE_MM, WORKSPACE_MM),
-                               yRange=(-WORKSPACE_MM, WORKSPACE_MM + 30), padding=0)
-        self.pts_item = self.arc_view.plot([], [], pen=None, symbol="s", symbolSize=2,
-                                           symbolBrush=(90, 90, 90, 140), symbolPen=None,
-                                           name="points", antialias=False)
-        self.out_item = self.arc_view.plot([], [], pen=None, symbol="x", symbolSize=7,
-                                           symbolPen="m", name="outliers")
-        self.fit_items = FitItems(self.arc_view, self.config.fit.n_arcs)
-        self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
-
-        self.f_plot = time_plot("Radial force Fr", "force [N]")
-        sc = self.config.scan
-        for y, color, style in ((sc.force_setpoint_n, "#2e7d32", Qt.PenStyle.DashLine),
-                                (sc.force_soft_limit_n, "#ef6c00", Qt.PenStyle.DotLine),
-                                (sc.force_hard_limit_n, "#c62828", Qt.PenStyle.SolidLine)):
-            self.f_plot.addItem(pg.InfiniteLine(y, angle=0, pen=pg.mkPen(color, style=style)))
-        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), antialias=False)
-        self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
-        self.a_plot.addLegend(offset=(5, 5))
-        self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ",
-                                         antialias=False)
-        self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ",
-                                          antialias=False)
-        self.r_plot = time_plot("Radial axis r", "r [mm]")
-        self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1),
-                                        antialias=False)
-        for p in (self.f_plot, self.a_plot, self.r_plot):
-            p.getPlotItem().setClipToView(True)  # only the visible samples are drawn
-        self.a_plot.setXLink(self.f_plot)  # one time axis: the window sets its span
-        self.r_plot.setXLink(self.f_plot)
-
-        self.us_view, self.us_image = ultrasound_view("Ultrasound")
-
-        self.cloud_view = CloudView3D(self.config.capture.angles_deg, max_points=LIVE_3D_POINTS)
-        self.cloud_view.setMinimumHeight(220)
-        views = self._views = QSplitter(Qt.Orientation.Vertical)
-        views.addWidget(self.cloud_view)
-        views.addWidget(self.arc_view)
-        views.setSizes([420, 480])
-
-        plots = QWidget()
-        pv = QVBoxLayout(plots)
-        for p in (self.f_plot, self.a_plot, self.r_plot):
-            pv.addWidget(p)
-        split = QSplitter(Qt.Orientation.Horizontal)
-        split.addWidget(views)
-        split.addWidget(self.us_view)
-        split.addWidget(plots)
-        split.setSizes([420, 300, 420])
-        body = QWidget()
-        h = QHBoxLayout(body)
-        h.addWidget(left)
-        h.addWidget(split, 1)
-        self.setCentralWidget(body)
-        self._set_buttons(running=False)
-        self.statusBar().showMessage(f"Ready — {device}; sessions go to "
-                                     f"{self.sessions_dir}")
+        return left
 
     def _menus(self) -> None:
         m = self.menuBar().addMenu("&File")
@@ -274,12 +214,7 @@ class MainWindow(QMainWindow):
                                  f"{self.settings_path}: {exc.strerror or exc}")
         else:
             self.statusBar().showMessage(f"Settings saved; sessions go to {sessions_dir}")
-        self._rebuild_arc_items()
-        if config.capture.angles_deg != self.cloud_view.angles_deg:  # new colour key
-            old = self.cloud_view
-            self.cloud_view = CloudView3D(config.capture.angles_deg, max_points=LIVE_3D_POINTS)
-            self._views.replaceWidget(0, self.cloud_view)
-            old.deleteLater()
+        self.model.configure(config)  # the panels follow (limits, capture angles' colours)
 
     def open_browser(self):
         from sarco_gui.gui.windows.session_browser import SessionBrowser  # noqa: PLC0415
@@ -291,7 +226,6 @@ class MainWindow(QMainWindow):
 
     def open_review(self, folder: Path):
         """A review window on one session folder (``sarco-gui --review DIR``)."""
-        from sarco_gui.errors import SarcoError  # noqa: PLC0415
         from sarco_gui.gui.windows.review_window import ReviewWindow  # noqa: PLC0415
 
         try:
@@ -314,26 +248,19 @@ class MainWindow(QMainWindow):
     def start_scan(self) -> None:
         if self.launcher is not None and self.launcher.running():
             return
-        self.tele = RingBuffer(TELEMETRY_CAPACITY, 6)
-        self._fit, self._frame, self.outcome = None, None, None
-        self.cloud_view.clear()
-        self.device_lights.reset()
-        self.fit_items.show(None)
-        self.pts_item.setData([], [])
-        self.out_item.setData([], [])
-        self._calibrated = False
-        self.arc_view.setRange(xRange=(-WORKSPACE_MM, WORKSPACE_MM),
-                               yRange=(-WORKSPACE_MM, WORKSPACE_MM + 30), padding=0)
+        self.outcome = None
+        self.model.reset(stage="Connecting to the devices …")
+        self.summary.hide()
         self.message.setText("")
         self.launcher = ScanLauncher(self.config, self.sessions_dir,
                                      speed=self.options.speed,
                                      subject=self.subject.text().strip() or "anonymous",
                                      operator=self.operator.text().strip(),
-                                     subscribers=[self.bridge])
+                                     subscribers=[self.bridge], phantom=self.options.phantom)
         self.launcher.start()
         self._set_buttons(running=True)
         self.pause_btn.setText("Pause")
-        self.stage_label.setText("Connecting to the devices …")
+        self._show_status()
 
     def _heartbeat(self) -> None:
         if self.launcher is not None and self.launcher.running():
@@ -342,7 +269,7 @@ class MainWindow(QMainWindow):
     def toggle_pause(self) -> None:
         if self.launcher is None:
             return
-        if self.state == "Paused":
+        if self.state == State.PAUSED:
             self.launcher.resume()
         else:
             self.launcher.pause()
@@ -358,113 +285,57 @@ class MainWindow(QMainWindow):
 
     # --- records (GUI thread) -----------------------------------------------------------------
     def on_record(self, rec: R.Record) -> None:
-        if isinstance(rec, R.TelemetryRecord):
-            self._z_mm = rec.z_mm
-            # before the sensor's calibration the force still holds the probe's weight: the
-            # engine watches it, the plot leaves it out (it is not the radial force yet)
-            force = rec.force_n if self._calibrated else math.nan
-            self.tele.append((rec.t_s, rec.r_mm, rec.theta_deg, rec.psi_deg, force,
-                              rec.force_setpoint_n))
-            self._dirty = True
-        elif isinstance(rec, R.FrameRecord):
-            self._frame = rec
-        elif isinstance(rec, R.StateChanged):
-            self.state = rec.new
-            self.state_label.setText(rec.new)
-            self.pause_btn.setText("Resume" if rec.new == "Paused" else "Pause")
-            if rec.new == "Paused":
-                self.message.setText(f"Paused: {rec.reason}")
-        elif isinstance(rec, R.ProgressRecord):
-            self._progress = rec  # shown by the redraw timer: labels repaint the window
-        elif isinstance(rec, R.CalibrationRecord):
-            self._calibrated = True
-        elif isinstance(rec, R.CloudRecord):
-            self.cloud_view.show_camera_cloud(rec.theta_deg, rec.points_mm, rec.z_mm,
-                                              self.config.hand_eye,
-                                              self.config.capture.max_radius_mm)
-        elif isinstance(rec, R.FitRecord):
-            self._fit = rec
-            self._draw_fit()
-            self.cloud_view.set_fit(rec.fit, self._z_mm)
-        elif isinstance(rec, R.SessionStarted):
-            self.device_lights.show_statuses(rec.info.get("devices", []))
-        elif isinstance(rec, (R.WarningRecord, R.FaultRecord)):
-            text = rec.message if isinstance(rec, R.WarningRecord) else \
-                f"FAULT: {rec.message} → {rec.reaction}"
-            self.message.setText(text)
-            if isinstance(rec, R.FaultRecord) and rec.kind in DEVICE_FAULTS:
-                self.device_lights.fault(rec.message)
-        elif isinstance(rec, R.SessionClosed):
-            self._show_progress()
-            self.outcome = (rec.state, rec.reason)
-            self._set_buttons(running=False)
-            self.stage_label.setText(f"{rec.state}: {rec.reason}")
-            where = self.launcher.folder if self.launcher else None
-            if where is None:
-                self.device_lights.fault(rec.reason)
-                self.message.setText(f"The scan could not start: {rec.reason}")
-                self.statusBar().showMessage("No session was recorded")
-            else:
-                self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
-            self.scan_finished.emit(rec.state)
+        """Into the model; the panels draw it on their next tick. What the operator acts on
+        (state, faults, the end) is shown at once."""
+        self.model.feed(rec)
+        if isinstance(rec, _STATUS_RECORDS):
+            self._show_status()
+            self.device_lights.refresh()
+        if isinstance(rec, R.SessionClosed):
+            self._closed(rec)
 
-    def _rebuild_arc_items(self) -> None:
-        """One curve (and legend entry) per configured arc."""
-        self.fit_items.remove()
-        self.fit_items = FitItems(self.arc_view, self.config.fit.n_arcs)
+    def _closed(self, rec: R.SessionClosed) -> None:
+        self.outcome = (rec.state, rec.reason)
+        self._set_buttons(running=False)
+        where = self.launcher.folder if self.launcher else None
+        if where is None:
+            self.message.setText(f"The scan could not start: {rec.reason}")
+            self.statusBar().showMessage("No session was recorded")
+        else:
+            self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
+            self.summary.show_session(where)
+        self.scan_finished.emit(rec.state)
 
-    def _draw_fit(self) -> None:
-        rec = self._fit
-        pts = rec.points_xy
-        step = max(1, len(pts) // 2500)  # the view needs no more to show the band
-        self.pts_item.setData(pts[::step, 0], pts[::step, 1])
-        rows = np.asarray(rec.outliers, dtype=np.int64).ravel()  # rows of points_xy
-        rows = rows[(rows >= 0) & (rows < len(pts))]
-        self.out_item.setData(pts[rows, 0], pts[rows, 1])
-        alg = rec.fit["algebraic"]
-        half = alg["r"] + 45.0
-        self.arc_view.setRange(xRange=(alg["cx"] - half, alg["cx"] + half),
-                               yRange=(alg["cy"] - half, alg["cy"] + half), padding=0)
-        self.fit_items.show(rec.fit)
+    def _show_status(self) -> None:
+        if self.status.refresh():
+            set_text(self.pause_btn, "Resume" if self.state == State.PAUSED else "Pause")
+        if self._messages.changed() and self.model.message:
+            set_text(self.message, self.model.message)
 
-    def _probe_3d(self, r: float, th: float, psi: float) -> None:
-        """Move the probe in the 3D view at most 5 times a second, and only when it moved: each
-        move re-renders the whole cloud, which software OpenGL does in tens of ms."""
-        now = time.monotonic()
-        last = self._probe_3d_last
-        if last is not None and (now - last[0] < 0.2 or max(
-                abs(r - last[1]), abs(th - last[2]), abs(psi - last[3])) < 0.5):
-            return
-        self._probe_3d_last = (now, r, th, psi)
-        self.cloud_view.set_probe(r, th, psi, self._z_mm)
-
-    def _show_progress(self) -> None:
-        rec, self._progress = self._progress, None
-        if rec is None:
-            return
-        _set_text(self.stage_label, rec.stage)
-        value = int(rec.fraction * 1000)
-        if value != self.progress.value():
-            self.progress.setValue(value)
-        _set_text(self.remaining, "" if rec.remaining_s is None else
-                  f"about {math.ceil(rec.remaining_s)} s left in the sweep")
-
+    # --- the redraw timer ---------------------------------------------------------------------
     def redraw(self) -> None:
         """The 40 Hz timer, one group of panels per tick (each at about 13 Hz): the telemetry
-        plots, then the 2D views, then the 3D view. No single repaint draws them all, so the
-        window never stops answering for the sum of their paints."""
+        plots, then the 2D views and labels, then the 3D view. No single repaint draws them
+        all, so the window never stops answering for the sum of their paints."""
         self._phase = (self._phase + 1) % 3
-        if self._phase == 0:
-            self._redraw_plots()
-        elif self._phase == 1:
-            self._redraw_views()
-        else:
-            self._redraw_3d()
+        (self._redraw_plots, self._redraw_views, self._redraw_3d)[self._phase]()
+
+    def _redraw_plots(self) -> None:
+        self.telemetry.refresh()
+
+    def _redraw_views(self) -> None:
+        self._show_status()
+        self._report_dropped()
+        self.scan_plane.refresh()
+        self.us_panel.refresh()
 
     def _redraw_3d(self) -> None:
-        if self._pose_3d is not None:
-            self._probe_3d(*self._pose_3d)
-            self._pose_3d = None
+        self.cloud_panel.refresh()
+
+    def redraw_all(self) -> None:
+        self._redraw_plots()
+        self._redraw_views()
+        self._redraw_3d()
 
     def _report_dropped(self) -> None:
         """Once a scan process has ended: say if the live panels skipped updates (the session
@@ -477,46 +348,6 @@ class MainWindow(QMainWindow):
             self.statusBar().showMessage(
                 self.statusBar().currentMessage() + f" · the live view skipped {la.dropped} "
                 "updates to keep up (the session has every record)")
-
-    def redraw_all(self) -> None:
-        self._redraw_plots()
-        self._redraw_views()
-        self._redraw_3d()
-
-    def _redraw_plots(self) -> None:
-        if self._dirty and len(self.tele):
-            d = self.tele.view()
-            t = d[:, 0]
-            # readings before the calibration are NaN; pyqtgraph must never see only NaNs (its
-            # auto-range then re-ranges on every paint and the GUI thread repaints forever)
-            ok = np.isfinite(d[:, 4])
-            self.f_curve.setData(t[ok], d[ok, 4])
-            self.th_curve.setData(t, d[:, 2])
-            self.psi_curve.setData(t, d[:, 3])
-            self.r_curve.setData(t, d[:, 1])
-            set_time_span(self.f_plot, max(t[0], t[-1] - LIVE_SPAN_S), t[-1])  # scrolls
-            self._pose = self._pose_3d = tuple(d[-1, 1:4])
-            self._dirty = False
-
-    def _redraw_views(self) -> None:
-        self._show_progress()
-        self._report_dropped()
-        if self._pose is not None:
-            r, th, psi = self._pose
-            self.probe_item.setData(*probe_outline(r, th, psi))
-            self._pose = None
-        f = self._frame
-        if f is not None:
-            self.us_image.setImage(f.image, autoLevels=False, levels=(0, 255))
-            geometry = frame_rect(f.image.shape, f.spacing_mm)
-            if geometry != self._us_geometry:  # frame the image once, not on every frame
-                self._us_geometry = geometry
-                x, y, w, h = geometry
-                self.us_image.setRect(x, y, w, h)
-                self.us_view.disableAutoRange()
-                self.us_view.setRange(xRange=(x, x + w), yRange=(y, y + h), padding=0.02)
-            self.us_view.setTitle(f"θ {f.theta_deg:.1f}° · Fr {f.force_n:.2f} N")
-            self._frame = None
 
     # --- screenshots and closing --------------------------------------------------------------
     def save_screenshot(self, path: Path) -> None:

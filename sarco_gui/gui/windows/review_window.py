@@ -1,7 +1,9 @@
 """Review a saved session: scrub or play the frames, see where each was taken, measure thickness.
 
+- The session is replayed into a :class:`ScanView` and shown by the scanning window's own
+  panels (ultrasound, scan plane, 3D view, Fr / θ ψ / r plots), which follow the model.
 - A frame slider (and Play) drives everything: the frame, a cursor on the Fr / θ ψ / r plots at the
-  frame's time, and the probe's pose on the scan-plane view with the fitted arcs.
+  frame's time, and the probe's pose on the scan-plane and 3D views with the fitted arcs.
 - Measurement: with the tool on, click two points on the frame (or press and drag) to measure a
   thickness in mm from the frame's pixel spacing. Each measurement is a line with two handles that
   can be dragged to move it; Delete removes the selected one; Ctrl+Z / Ctrl+Shift+Z undo and redo.
@@ -33,68 +35,18 @@ from PySide6.QtWidgets import (
     QSplitter,
     QTableWidget,
     QTableWidgetItem,
+    QTabWidget,
     QVBoxLayout,
     QWidget,
 )
 
-from sarco_gui.gui.drawing import (
-    FitItems,
-    frame_rect,
-    probe_outline,
-    scan_plane_view,
-    set_time_span,
-    time_plot,
-    ultrasound_view,
-)
-from sarco_gui.store.catalog import SessionData, open_session
+from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, UltrasoundPanel
+from sarco_gui.gui.widgets.measure import MeasureViewBox
+from sarco_gui.store.catalog import SessionData
 from sarco_gui.store.measurements import SITES, Measurement, MeasurementBook
+from sarco_gui.view import ScanView
 
-__all__ = ["MeasureViewBox", "ReviewWindow"]
-
-
-class MeasureViewBox(pg.ViewBox):
-    """A ViewBox whose left button measures (click, click — or press, drag, release) while the
-    tool is on; the right button and the wheel still pan and zoom."""
-
-    picked = Signal(QPointF, QPointF)  # two points in view coordinates (mm)
-    first_point = Signal(object)  # QPointF of a pending first click, or None when cleared
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        self.measuring = True
-        self._pending: QPointF | None = None
-        self._drag_start: QPointF | None = None
-
-    def clear_pending(self) -> None:
-        self._pending = None
-        self.first_point.emit(None)
-
-    def mouseClickEvent(self, ev) -> None:  # noqa: N802 - Qt API
-        if not (self.measuring and ev.button() == Qt.MouseButton.LeftButton):
-            super().mouseClickEvent(ev)
-            return
-        ev.accept()
-        p = self.mapSceneToView(ev.scenePos())
-        if self._pending is None:
-            self._pending = p
-            self.first_point.emit(p)
-        else:
-            p1, self._pending = self._pending, None
-            self.first_point.emit(None)
-            self.picked.emit(p1, p)
-
-    def mouseDragEvent(self, ev, axis=None) -> None:  # noqa: N802 - Qt API
-        if not (self.measuring and ev.button() == Qt.MouseButton.LeftButton):
-            super().mouseDragEvent(ev, axis)
-            return
-        ev.accept()
-        if ev.isStart():
-            self._drag_start = self.mapSceneToView(ev.buttonDownScenePos())
-            self.first_point.emit(self._drag_start)
-        elif ev.isFinish() and self._drag_start is not None:
-            p1, self._drag_start = self._drag_start, None
-            self.first_point.emit(None)
-            self.picked.emit(p1, self.mapSceneToView(ev.scenePos()))
+__all__ = ["ReviewWindow"]
 
 
 class ReviewWindow(QMainWindow):
@@ -102,7 +54,8 @@ class ReviewWindow(QMainWindow):
 
     def __init__(self, folder: str | Path, operator: str = "") -> None:
         super().__init__()
-        self.data: SessionData = open_session(folder)
+        self.model = ScanView.from_session(folder)
+        self.data: SessionData = self.model.session
         self.book = MeasurementBook(self.data.folder, operator or "anonymous")
         self.index = -1
         self._spacing: tuple[float, float] = self.data.spacing_mm or (1.0, 1.0)
@@ -114,13 +67,15 @@ class ReviewWindow(QMainWindow):
                             f"{meta.get('started_at', '')[:19]} ({self.data.folder.name})")
         self.resize(1500, 950)
         self._build(operator)
-        self._draw_session()
+        for panel in self.panels:
+            panel.refresh()
+            panel.follow()
         self._play = QTimer(self)
         self._play.timeout.connect(self._next_frame)
         if self.data.n_frames:
             self.show_frame(0)
         self._refresh_table()
-        problems = list(self.data.problems) + list(self.book.problems)
+        problems = list(self.model.problems) + list(self.book.problems)
         if problems:
             self.statusBar().showMessage("Note: " + "; ".join(problems))
 
@@ -134,9 +89,24 @@ class ReviewWindow(QMainWindow):
             f"<b>{meta.get('state', '?')}</b> · {self.data.n_frames} frames"
             + (f" · simulated {sim.get('phantom', '')}" if sim else ""))
         head.setTextFormat(Qt.TextFormat.RichText)
+        split = QSplitter(Qt.Orientation.Horizontal)
+        for w in (self._frame_panel(), self._session_panels(), self._measure_side(operator)):
+            split.addWidget(w)
+        split.setSizes([560, 560, 360])
+        self._shortcuts()
+        body = QWidget()
+        bv = QVBoxLayout(body)
+        bv.addWidget(head)
+        bv.addWidget(split, 1)
+        self.setCentralWidget(body)
+        self._update_buttons()
 
+    def _frame_panel(self) -> UltrasoundPanel:
+        """The frame (the left button measures on it), its line and the frame slider."""
         self.vb = MeasureViewBox()
-        self.us_view, self.us_image = ultrasound_view("Ultrasound frame", self.vb)
+        self.us_panel = UltrasoundPanel(self.model, "Ultrasound frame", self.vb)
+        self.us_view, self.us_image = self.us_panel.view, self.us_panel.image
+        self.frame_label = self.us_panel.info
         self.pending_item = pg.ScatterPlotItem(size=9, pen=pg.mkPen("y", width=2), brush=None)
         self.us_view.addItem(self.pending_item)
         self.vb.picked.connect(self._picked)
@@ -148,34 +118,28 @@ class ReviewWindow(QMainWindow):
         self.play_btn = QPushButton("▶ Play")
         self.play_btn.setCheckable(True)
         self.play_btn.toggled.connect(self.set_playing)
-        self.frame_label = QLabel("")
         nav = QHBoxLayout()
         nav.addWidget(self.play_btn)
         nav.addWidget(self.slider, 1)
-        left = QWidget()
-        lv = QVBoxLayout(left)
-        lv.addWidget(self.us_view, 1)
-        lv.addLayout(nav)
-        lv.addWidget(self.frame_label)
+        self.us_panel.add_below(nav)
+        return self.us_panel
 
-        self.arc_view = scan_plane_view()
-        self.probe_item = self.arc_view.plot([], [], pen=pg.mkPen("r", width=4), name="probe")
-        self.f_plot = time_plot("Radial force Fr", "force", "N")
-        self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle [°]")
-        self.r_plot = time_plot("Radial axis r", "r", "mm")
-        self.cursors = []
-        for p in (self.f_plot, self.a_plot, self.r_plot):
-            line = pg.InfiniteLine(0, angle=90, pen=pg.mkPen("#c62828", width=2))
-            p.addItem(line)
-            self.cursors.append(line)
-        self.a_plot.setXLink(self.f_plot)
-        self.r_plot.setXLink(self.f_plot)
-        plots = QWidget()
-        pv = QVBoxLayout(plots)
-        pv.addWidget(self.arc_view, 2)
-        for p in (self.f_plot, self.a_plot, self.r_plot):
-            pv.addWidget(p, 1)
+    def _session_panels(self) -> QSplitter:
+        """The scanning window's panels, showing the whole session at the current frame."""
+        self.scan_plane = ScanPlanePanel(self.model)
+        self.cloud_panel = CloudPanel(self.model)
+        self.views = QTabWidget()
+        self.views.addTab(self.scan_plane, "Scan plane")
+        self.views.addTab(self.cloud_panel, "3D view")
+        self.telemetry = TelemetryPanel(self.model, cursor=True)  # the whole session
+        self.panels = (self.us_panel, self.scan_plane, self.cloud_panel, self.telemetry)
+        plots = QSplitter(Qt.Orientation.Vertical)
+        plots.addWidget(self.views)
+        plots.addWidget(self.telemetry)
+        plots.setSizes([420, 480])
+        return plots
 
+    def _measure_side(self, operator: str) -> QWidget:
         tool = QGroupBox("Measure thickness")
         form = QFormLayout(tool)
         self.measure_on = QCheckBox("Measure with the left button")
@@ -221,6 +185,9 @@ class ReviewWindow(QMainWindow):
         sv.addLayout(row)
         sv.addWidget(self.stats_btn)
         side.setMaximumWidth(400)
+        return side
+
+    def _shortcuts(self) -> None:
         QShortcut(QKeySequence.StandardKey.Undo, self, self.undo)
         QShortcut(QKeySequence.StandardKey.Redo, self, self.redo)
         QShortcut(QKeySequence("Ctrl+Shift+Z"), self, self.redo)
@@ -230,49 +197,6 @@ class ReviewWindow(QMainWindow):
         QShortcut(QKeySequence(Qt.Key.Key_Left), self, lambda: self.step(-1))
         QShortcut(QKeySequence(Qt.Key.Key_Space), self, self.play_btn.toggle)
 
-        split = QSplitter(Qt.Orientation.Horizontal)
-        split.addWidget(left)
-        split.addWidget(plots)
-        split.addWidget(side)
-        split.setSizes([560, 560, 360])
-        body = QWidget()
-        bv = QVBoxLayout(body)
-        bv.addWidget(head)
-        bv.addWidget(split, 1)
-        self.setCentralWidget(body)
-        self._update_buttons()
-
-    def _draw_session(self) -> None:
-        tel = self.data.telemetry
-        self.f_curve = None
-        if len(tel.get("t_s", ())):
-            t = tel["t_s"]
-            force = np.array(tel["force_n"], dtype=float)
-            cal = ((self.data.meta.get("calibration") or {}).get("force") or {}).get("t_s")
-            shown = np.isfinite(force)
-            if isinstance(cal, int | float):  # before it, the reading held the probe's weight
-                # (the row stamped with the calibration's own time was read before it; the
-                # CSV rounds times to 0.1 ms)
-                shown &= t > cal + 1e-4
-            self.f_curve = self.f_plot.plot(t[shown], force[shown], pen=pg.mkPen("k", width=1))
-            self.f_plot.plot(t, tel["force_setpoint_n"],
-                             pen=pg.mkPen("#2e7d32", style=Qt.PenStyle.DashLine))
-            self.a_plot.addLegend(offset=(5, 5))
-            self.a_plot.plot(t, tel["theta_deg"], pen=pg.mkPen("b", width=1), name="θ")
-            self.a_plot.plot(t, tel["psi_deg"], pen=pg.mkPen("m", width=1), name="ψ")
-            self.r_plot.plot(t, tel["r_mm"], pen=pg.mkPen("#00838f", width=1))
-            set_time_span(self.f_plot, t[0], t[-1])  # the others are linked to it
-        pts = self.data.scan_plane_points()
-        if pts is not None and len(pts):
-            step = max(1, len(pts) // 4000)
-            self.arc_view.plot(pts[::step, 0], pts[::step, 1], pen=None, symbol="o",
-                               symbolSize=2, symbolBrush=(90, 90, 90, 120), symbolPen=None,
-                               name="points")
-        fit = self.data.fit
-        if fit and fit.get("algebraic"):
-            self.fit_items = FitItems(self.arc_view, len(fit.get("arcs", [])))
-            self.fit_items.show(fit)
-
     # --- frames -------------------------------------------------------------------------------
     def show_frame(self, i: int) -> None:
         if not (0 <= i < self.data.n_frames):
@@ -281,25 +205,11 @@ class ReviewWindow(QMainWindow):
             self.slider.setValue(i)  # re-enters with the same i
             return
         self.index = i
-        fr = self.data.frames
-        try:
-            img = self.data.frame_image(i)
-        except Exception as exc:  # noqa: BLE001 - a damaged frame file must not close the window
-            self.statusBar().showMessage(f"frame {fr['file'][i]}: cannot read ({exc})")
-            img = None
-        if img is not None:
-            self._shape = img.shape[:2]
-            self.us_image.setImage(img, autoLevels=False, levels=(0, 255))
-            self.us_image.setRect(*frame_rect(img.shape, self._spacing))
-        t, th, psi = fr["t_s"][i], fr["theta_deg"][i], fr["psi_deg"][i]
-        r, f = fr["r_mm"][i], fr["force_n"][i]
-        self.us_view.setTitle(f"Frame {int(fr['index'][i])} — θ {th:.1f}°, ψ {psi:.1f}°, "
-                              f"Fr {f:.2f} N")
-        self.frame_label.setText(f"frame {i + 1} of {self.data.n_frames} · t {t:.2f} s · "
-                                 f"θ {th:.2f}° · ψ {psi:.2f}° · r {r:.1f} mm · Fr {f:.2f} N")
-        for c in self.cursors:
-            c.setValue(t)
-        self.probe_item.setData(*probe_outline(r, th, psi))
+        f = self.model.select_frame(i)  # the panels follow the model
+        if f.image is not None:
+            self._shape = f.image.shape[:2]
+        else:
+            self.statusBar().showMessage(f"frame {f.index}: {f.problem}")
         self.vb.clear_pending()
         self._draw_measurements()
         self.frame_shown.emit(i)

@@ -22,12 +22,15 @@ from PySide6.QtWidgets import (
 
 from sarco_gui.errors import SarcoError
 from sarco_gui.store.catalog import list_sessions
+from sarco_gui.vocabulary import Outcome
 
 __all__ = ["SessionBrowser"]
 
 COLUMNS = ("date", "subject", "operator", "state", "frames", "phantom", "folder")
-STATE_COLOURS = {"done": "#2e7d32", "aborted": "#ef6c00", "fault": "#c62828",
-                 "emergency-stop": "#c62828", "interrupted": "#6a1b9a", "unreadable": "#757575"}
+STATE_COLOURS = {Outcome.DONE: "#2e7d32", Outcome.ABORTED: "#ef6c00", Outcome.FAULT: "#c62828",
+                 Outcome.EMERGENCY_STOP: "#c62828",
+                 # the catalog's own words for a session that did not close, or cannot be read
+                 "interrupted": "#6a1b9a", "unreadable": "#757575"}
 
 
 class SessionBrowser(QMainWindow):

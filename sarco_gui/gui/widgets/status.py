@@ -1,0 +1,98 @@
+"""The scanning window's status group and its end-of-scan summary, drawn from a
+:class:`~sarco_gui.view.ScanView` (state, stage, progress) and a session summary."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import QGroupBox, QLabel, QProgressBar, QPushButton, QVBoxLayout
+
+from sarco_gui.errors import SarcoError
+from sarco_gui.store.summary import summarize
+from sarco_gui.view import ScanView, Topic, Versions
+
+__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text"]
+
+
+def set_text(label, text: str) -> None:
+    if label.text() != text:  # an unchanged label still repaints
+        label.setText(text)
+
+
+class StatusPanel(QGroupBox):
+    """The engine's state, the stage it reports, the progress of the whole run and the time
+    left in the sweep."""
+
+    def __init__(self, model: ScanView, parent=None) -> None:
+        super().__init__("Status", parent)
+        self.model = model
+        self._seen = Versions(model, Topic.STATUS)
+        sv = QVBoxLayout(self)
+        self.state_label = QLabel("")
+        self.state_label.setStyleSheet("font-size: 15pt; font-weight: bold;")
+        self.stage_label = QLabel("")
+        self.stage_label.setWordWrap(True)
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 1000)
+        self.remaining = QLabel("")
+        for w in (self.state_label, self.stage_label, self.progress, self.remaining):
+            sv.addWidget(w)
+        self.refresh()
+
+    def refresh(self) -> bool:
+        """Show the model's status if it changed since the last call (whether it had)."""
+        if not self._seen.changed():
+            return False
+        m = self.model
+        set_text(self.state_label, m.state)
+        set_text(self.stage_label, m.stage)
+        value = int(m.fraction * 1000)
+        if value != self.progress.value():
+            self.progress.setValue(value)
+        set_text(self.remaining, "" if m.remaining_s is None else
+                 f"about {math.ceil(m.remaining_s)} s left in the sweep")
+        return True
+
+
+def recorded_text(s: dict) -> str:
+    """A session summary (:func:`store.summary.summarize`) in three lines: the outcome, the
+    frames and their θ range, the radial force during the sweep."""
+    lines = [s["state"] + (f": {s['reason']}" if s.get("reason") else "")]
+    th = s.get("theta_range_deg")
+    lines.append(f"{s['n_frames']} frames" + (f" over θ {th[0]:.1f} … {th[1]:.1f}°" if th
+                                               else ""))
+    f = s.get("force") or {}
+    if f.get("mean_n") is not None:
+        lines.append(f"radial force in the sweep {f['mean_n']:.2f} ± {f['sd_n']:.2f} N")
+    return "\n".join(lines)
+
+
+class SummaryBox(QGroupBox):
+    """What the last scan recorded, read back from its files (the live view may have skipped
+    updates), with a button to review it. A box, not a dialog: an unattended run
+    (``--autostart --quit-when-done``) must never wait for a click."""
+
+    review = Signal(Path)
+
+    def __init__(self, parent=None) -> None:
+        super().__init__("Last scan", parent)
+        self.folder: Path | None = None
+        bv = QVBoxLayout(self)
+        self.text = QLabel("")
+        self.text.setTextFormat(Qt.TextFormat.PlainText)
+        self.text.setWordWrap(True)
+        self.review_btn = QPushButton("Open in review …")
+        self.review_btn.clicked.connect(lambda: self.review.emit(self.folder))
+        bv.addWidget(self.text)
+        bv.addWidget(self.review_btn)
+        self.hide()
+
+    def show_session(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        try:
+            self.text.setText(recorded_text(summarize(folder)))
+        except SarcoError as exc:
+            self.text.setText(f"The session cannot be read back: {exc}")
+        self.show()
