@@ -18,6 +18,8 @@ from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
 from sarco_gui.settings import default_settings_path, load_settings
 from sarco_gui.vocabulary import Outcome
 
+SETTLE_MS = 500  # from the end of a scan to its screenshot: three redraw ticks and a GL frame
+
 
 def freeze_startup_objects() -> None:
     """Take everything alive after start-up (modules, Qt wrappers, the window) out of the
@@ -60,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
             app.quit()
 
     if opts.autostart:
-        win.scan_finished.connect(finish)
+        # after the last record: the panels' last redraw and the 3D view's repaint first
+        win.scan_finished.connect(lambda _state: QTimer.singleShot(SETTLE_MS, finish))
         QTimer.singleShot(200, win.start_scan)
     elif opts.quit_when_done or opts.screenshot:
         QTimer.singleShot(300, finish)

@@ -183,7 +183,9 @@ class MainWindow(QMainWindow):
         self.review_btn.clicked.connect(self.open_browser)
         lv.addWidget(self.settings_btn)
         lv.addWidget(self.review_btn)
-        left.setMaximumWidth(330)
+        # fixed: the panels must not shift when the end-of-scan summary appears (a resized GL
+        # view is black until it repaints)
+        left.setFixedWidth(300)
         return left
 
     def _menus(self) -> None:
