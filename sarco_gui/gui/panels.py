@@ -79,15 +79,17 @@ class TelemetryPanel(_Panel):
                                     ("#c62828", Qt.PenStyle.SolidLine))]
         for line in self.limits:
             self.f_plot.addItem(line)
+        # minutes of 100 Hz samples: antialiasing them costs more than it shows
+        thin = {"antialias": False}
         self.set_point = self.f_plot.plot([], [], pen=pg.mkPen("#2e7d32",
                                                                style=Qt.PenStyle.DashLine))
-        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1))
+        self.f_curve = self.f_plot.plot([], [], pen=pg.mkPen("k", width=1), **thin)
         self.a_plot = time_plot("Arc angle θ and tilt ψ", "angle", "°")
         self.a_plot.addLegend(offset=(5, 5))
-        self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ")
-        self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ")
+        self.th_curve = self.a_plot.plot([], [], pen=pg.mkPen("b", width=1), name="θ", **thin)
+        self.psi_curve = self.a_plot.plot([], [], pen=pg.mkPen("m", width=1), name="ψ", **thin)
         self.r_plot = time_plot("Radial axis r", "r", "mm")
-        self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1))
+        self.r_curve = self.r_plot.plot([], [], pen=pg.mkPen("#00838f", width=1), **thin)
         self.plots = (self.f_plot, self.a_plot, self.r_plot)
         self.cursors = []
         for p in self.plots:
@@ -120,13 +122,24 @@ class TelemetryPanel(_Panel):
         # an all-NaN curve (its auto-range then re-ranges on every paint, for ever)
         ok = np.isfinite(f)
         self.f_curve.setData(t[ok], f[ok])
-        self.set_point.setData(t, sp)
+        self.set_point.setData(*_steps(t, sp))
         self.th_curve.setData(t, th)
         self.psi_curve.setData(t, psi)
         self.r_curve.setData(t, r)
         if len(t):
             t0 = t[0] if self.span_s is None else max(t[0], t[-1] - self.span_s)
             set_time_span(self.f_plot, t0, t[-1])  # the others are linked to it
+
+
+def _steps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The corners of a piecewise-constant signal (the set point changes a few times a scan):
+    the same line as all its samples, for a handful of points instead of 90 000 to draw."""
+    if len(y) < 3:
+        return t, y
+    k = np.flatnonzero(y[1:] != y[:-1]) + 1  # where a new value starts (NaN: every sample)
+    xs = np.concatenate([t[:1], np.repeat(t[k], 2), t[-1:]])
+    ys = np.concatenate([y[:1], np.column_stack([y[k - 1], y[k]]).ravel(), y[-1:]])
+    return xs, ys
 
 
 class ScanPlanePanel(_Panel):
