@@ -218,7 +218,10 @@ class ScanView:
         self._bump(Topic.PATH)
 
     def _on_StateChanged(self, r: R.StateChanged) -> None:  # noqa: N802
-        self.state = State(r.new)
+        try:
+            self.state = State(r.new)
+        except ValueError:  # a session of another version: its state as written
+            self.state = r.new
         if self.state == State.PAUSED:
             self.message = f"Paused: {r.reason}"
             self._bump(Topic.MESSAGES)
@@ -277,7 +280,7 @@ class ScanView:
         """The device a fault is about: its ``device`` field; where that is None, the device
         whose port (as the scan opened it) the message names; else None."""
         if fault.device:
-            return DeviceKind(fault.device)
+            return _KIND_BY_NAME.get(str(fault.device))
         return next((k for port, k in self.ports.items() if port in fault.message), None)
 
     # --- what the panels read ---------------------------------------------------------------

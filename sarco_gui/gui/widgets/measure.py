@@ -1,12 +1,27 @@
-"""The review's ultrasound view box: the left button measures, the right button and the wheel
-pan and zoom."""
+"""The review's measuring tools: the ultrasound view box (the left button measures, the right
+button and the wheel pan and zoom) and the table of a session's measurements."""
 
 from __future__ import annotations
 
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Qt, Signal
+from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget
 
-__all__ = ["MeasureViewBox"]
+__all__ = ["MeasureViewBox", "measurement_table"]
+
+
+def measurement_table() -> QTableWidget:
+    """One row per measurement (frame, θ, site, mm, operator), selected whole, read-only."""
+    table = QTableWidget(0, 5)
+    table.setHorizontalHeaderLabels(["frame", "θ [°]", "site", "mm", "operator"])
+    table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+    table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
+    table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+    table.verticalHeader().setVisible(False)
+    hh = table.horizontalHeader()
+    hh.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+    hh.setSectionResizeMode(2, QHeaderView.ResizeMode.Stretch)
+    return table
 
 
 class MeasureViewBox(pg.ViewBox):

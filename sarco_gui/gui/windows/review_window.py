@@ -20,20 +20,17 @@ import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (
-    QAbstractItemView,
     QCheckBox,
     QComboBox,
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
-    QHeaderView,
     QLabel,
     QLineEdit,
     QMainWindow,
     QPushButton,
     QSlider,
     QSplitter,
-    QTableWidget,
     QTableWidgetItem,
     QTabWidget,
     QVBoxLayout,
@@ -41,7 +38,7 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, UltrasoundPanel
-from sarco_gui.gui.widgets.measure import MeasureViewBox
+from sarco_gui.gui.widgets.measure import MeasureViewBox, measurement_table
 from sarco_gui.store.catalog import SessionData
 from sarco_gui.store.measurements import SITES, Measurement, MeasurementBook
 from sarco_gui.view import ScanView
@@ -156,15 +153,7 @@ class ReviewWindow(QMainWindow):
         form.addRow("Operator", self.operator)
         form.addRow("Site", self.site)
         form.addRow("Custom name", self.label)
-        self.table = QTableWidget(0, 5)
-        self.table.setHorizontalHeaderLabels(["frame", "θ [°]", "site", "mm", "operator"])
-        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
-        self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
-        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
-        self.table.verticalHeader().setVisible(False)
-        hh = self.table.horizontalHeader()
-        hh.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
-        hh.setSectionResizeMode(2, QHeaderView.ResizeMode.Stretch)
+        self.table = measurement_table()
         self.table.itemSelectionChanged.connect(self._table_selected)
         self.delete_btn = QPushButton("Delete")
         self.undo_btn = QPushButton("Undo")
