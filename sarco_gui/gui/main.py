@@ -16,6 +16,9 @@ from sarco_gui.config import Config, load_config
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
 from sarco_gui.settings import default_settings_path, load_settings
+from sarco_gui.vocabulary import Outcome
+
+SETTLE_MS = 500  # from the end of a scan to its screenshot: three redraw ticks and a GL frame
 
 
 def freeze_startup_objects() -> None:
@@ -59,13 +62,14 @@ def main(argv: list[str] | None = None) -> int:
             app.quit()
 
     if opts.autostart:
-        win.scan_finished.connect(finish)
+        # after the last record: the panels' last redraw and the 3D view's repaint first
+        win.scan_finished.connect(lambda _state: QTimer.singleShot(SETTLE_MS, finish))
         QTimer.singleShot(200, win.start_scan)
     elif opts.quit_when_done or opts.screenshot:
         QTimer.singleShot(300, finish)
     rc = app.exec()
     if opts.autostart and opts.quit_when_done:
-        return 0 if win.outcome and win.outcome[0] == "done" else 1
+        return 0 if win.outcome and win.outcome[0] == Outcome.DONE else 1
     return rc
 
 
