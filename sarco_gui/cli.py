@@ -138,7 +138,10 @@ def _config_and_devices(args):
 
     cfg = load_config(args.config)
     if args.sim or (args.sim is None and args.config is None):
-        cfg = _replace(cfg, devices=DevicesConfig(phantom=cfg.devices.phantom))
+        # every device simulated; the file's phantom and twin settings (devices.sim_*) stay
+        cfg = _replace(cfg, devices=_replace(cfg.devices, **{
+            f: getattr(DevicesConfig(), f) for f in ("motion_port", "force_port", "camera",
+                                                      "ultrasound")}))
     try:
         speed = parse_speed(args.speed)
     except ValueError as exc:
@@ -167,7 +170,8 @@ def cmd_devices(args: argparse.Namespace) -> int:
         rows += [(s.device, s.driver, s.transport, s.state) for s in devs.statuses]
         if devs.world is not None:
             info = devs.world.info
-            rows.append(("phantom", "simulated", f"speed {info.speed}", info.phantom))
+            rows.append(("phantom", "simulated", f"speed {info.speed}, {info.link} link",
+                         info.phantom))
         widths = [max(len(r[i]) for r in rows) for i in range(4)]
         for k, r in enumerate(rows):
             print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())

@@ -135,6 +135,17 @@ class DevicesConfig:
 
     ``motion_port`` and ``force_port`` are serial device paths (``/dev/ttyUSB0``) or pyserial
     URLs; ``camera`` is ``"sim"`` or ``"realsense"`` (optionally ``"realsense:SERIAL"``).
+
+    ``sim_link`` is how the drivers reach the motion and force twins: ``"pty"`` (the default,
+    what the app and ``sarco scan --sim`` use: pseudo-terminals opened with pyserial) or
+    ``"memory"`` (the same drivers, firmware and bytes handed over in process, without a tty
+    or reader threads; for tests of the scan's logic).
+
+    Fidelity knobs of the twins, for tests only; the defaults are the faithful twin:
+    ``sim_step_ms`` is the physics step (1 ms; up to 2 ms keeps the force stream's 500 Hz, the
+    servo lag and the tissue contact are then integrated more coarsely), ``sim_camera_mode``
+    the depth camera's mode (``"1280x720"``, or the D435i's ``"848x480"``: the same horizontal
+    field of view, 2.3× fewer pixels), ``sim_ultrasound_fps`` the B-mode frame rate.
     """
 
     motion_port: str = "sim"
@@ -145,6 +156,9 @@ class DevicesConfig:
     force_baud: int = 921_600
     phantom: str = "bean-curd"  # what the simulated device has in its arch
     sim_ultrasound_fps: float = 10.0  # the twin's frame rate (real scanners: 20 – 60)
+    sim_link: str = "pty"  # pty | memory (see above)
+    sim_step_ms: float = 1.0  # physics step of the twins' clock
+    sim_camera_mode: str = "1280x720"  # or "848x480"
 
     def __post_init__(self) -> None:
         if not (self.camera == "sim" or self.camera.split(":")[0] == "realsense"):
@@ -153,6 +167,15 @@ class DevicesConfig:
         if not (self.ultrasound == "sim" or self.ultrasound.startswith("igtl://")):
             raise ConfigError(f"devices.ultrasound must be sim or igtl://host:port/Device, "
                               f"got {self.ultrasound!r}")
+        if self.sim_link not in ("pty", "memory"):
+            raise ConfigError(f"devices.sim_link must be pty or memory, got {self.sim_link!r}")
+        if not 0.1 <= self.sim_step_ms <= 2.0:
+            raise ConfigError(f"devices.sim_step_ms must be between 0.1 and 2 (the force "
+                              f"twin streams at 500 Hz), got {self.sim_step_ms}")
+        if self.sim_camera_mode not in ("1280x720", "848x480"):
+            raise ConfigError(f"devices.sim_camera_mode must be 1280x720 or 848x480 (depth "
+                              f"modes of the D435i), got {self.sim_camera_mode!r}")
+        _positive(self, "sim_ultrasound_fps")
 
     @property
     def any_simulated(self) -> bool:

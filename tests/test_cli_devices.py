@@ -13,7 +13,16 @@ def test_devices_check_prints_the_status_table(capsys):
     assert lines[0].split()[:2] == ["device", "driver"]
     assert "motion controller" in out and "force/torque sensor" in out and "depth camera" in out
     assert out.count("/dev/pts/") == 2 and "ok (sarco-mc-sim" in out
-    assert "bean-curd" in out
+    assert "bean-curd" in out and "pty link" in out
+
+
+def test_devices_check_says_which_link_the_twins_use(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[devices]\nsim_link = "memory"\n')
+    assert main(["devices", "--sim", "--config", str(cfg), "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "memory://motion" in out and "memory://force" in out and "/dev/pts/" not in out
+    assert "in-memory link" in out and "memory link" in out and "ok (sarco-mc-sim" in out
 
 
 def test_capture_writes_clouds_and_fits(tmp_path, capsys):

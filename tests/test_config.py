@@ -32,6 +32,10 @@ def test_toml_overrides(tmp_path):
     ("[hand_eye]\ntranslation_mm = [1, 2]\n", "expected 3 values"),
     ("[hand_eye]\nrotation = [[1,0,0],[0,1,0],[0,0,-1]]\n", "not a proper rotation"),
     ("[fit\n", "c.toml"),
+    ("[devices]\nsim_link = 'tcp'\n", "devices.sim_link must be pty or memory"),
+    ("[devices]\nsim_step_ms = 5\n", "devices.sim_step_ms must be between 0.1 and 2"),
+    ("[devices]\nsim_camera_mode = '320x240'\n", "devices.sim_camera_mode must be 1280x720"),
+    ("[devices]\nsim_ultrasound_fps = 0\n", "devices.sim_ultrasound_fps must be > 0"),
 ])
 def test_bad_config_is_one_clear_error(tmp_path, text, message):
     f = tmp_path / "c.toml"
@@ -40,6 +44,15 @@ def test_bad_config_is_one_clear_error(tmp_path, text, message):
         load_config(f)
     assert message in str(e.value) and str(f) in str(e.value)
     assert "\n" not in str(e.value)
+
+
+def test_twin_settings_default_to_the_faithful_twin(tmp_path):
+    d = Config().devices
+    assert (d.sim_link, d.sim_step_ms, d.sim_camera_mode) == ("pty", 1.0, "1280x720")
+    f = tmp_path / "c.toml"
+    f.write_text("[devices]\nsim_link = 'memory'\nsim_step_ms = 2\nsim_camera_mode = '848x480'\n")
+    d = load_config(f).devices
+    assert (d.sim_link, d.sim_step_ms, d.sim_camera_mode) == ("memory", 2.0, "848x480")
 
 
 def test_missing_config_file(tmp_path):

@@ -1,7 +1,8 @@
 """Open the configured devices: real drivers, or the same drivers connected to the twins.
 
 Which is used is configuration (:class:`sarco_gui.config.DevicesConfig`), never code: ``"sim"``
-starts a :class:`SimWorld` and hands the drivers its pseudo-terminals and software camera.
+starts a :class:`SimWorld` and hands the drivers its links (pseudo-terminals, or the in-memory
+link with ``sim_link = "memory"``) and its software camera.
 """
 
 from __future__ import annotations
@@ -67,26 +68,21 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
     world = None
     if cfg.any_simulated:
         world = SimWorld(phantom or cfg.phantom, speed, hand_eye=hand_eye,
-                         ultrasound_fps=cfg.sim_ultrasound_fps)
+                         ultrasound_fps=cfg.sim_ultrasound_fps, link=cfg.sim_link,
+                         step_s=cfg.sim_step_ms / 1000.0, camera_mode=cfg.sim_camera_mode)
     now = world.clock.now if world else time.monotonic
     sleep = world.clock.sleep if world else time.sleep
     statuses: list[DeviceStatus] = []
 
-    def port(value: str, sim_port: str) -> str:
-        return sim_port if value == "sim" else value
+    def transport(kind: str, port: str, baud: int):
+        """A twin's port: its link's host side (pty: pyserial; memory: in process)."""
+        if port == "sim":
+            return world.links[kind].host_transport(baud)
+        return SerialTransport(port, baud)
 
-    motion = MotionController(SerialTransport(port(cfg.motion_port, world.motion.port)
-                                              if world else cfg.motion_port, cfg.motion_baud),
+    motion = MotionController(transport("motion", cfg.motion_port, cfg.motion_baud),
                               now=now, sleep=sleep)
-    force = ForceSensor(SerialTransport(port(cfg.force_port, world.force.port)
-                                        if world else cfg.force_port, cfg.force_baud), now=now)
-    if world is not None and world.clock.lockstep:
-        # the host handles each step's bytes before simulated time moves on
-        for tr, fw in ((motion.transport, world.motion), (force.transport, world.force)):
-            if tr.port == fw.port:
-                world.clock.unregister(fw.wait_drained)
-                world.clock.register_sync(lambda tr=tr, fw=fw: tr.wait_received(
-                    lambda: fw.bytes_out))
+    force = ForceSensor(transport("force", cfg.force_port, cfg.force_baud), now=now)
     if cfg.camera == "sim":
         camera = world.camera
     else:
@@ -104,6 +100,10 @@ def open_devices(cfg: DevicesConfig, *, speed: float | None = 1.0, phantom: str 
         name = kind.label
         driver = getattr(dev, "driver", type(dev).__name__)
         if sim_of[kind] and kind in ("motion", "force"):
+            if world.link == "memory":  # no pyserial then: say what carries the bytes
+                driver = driver.replace("over pyserial", "over the in-memory link")
+            else:
+                driver += " on a pty"
             driver += " → firmware twin"
         try:
             dev.open()

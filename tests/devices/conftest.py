@@ -1,15 +1,29 @@
+import dataclasses
+
 import pytest
 
 from sarco_gui.config import DevicesConfig
 from sarco_gui.devices.factory import open_devices
+from sarco_gui.devices.sim.world import LINKS
 from sarco_gui.engine.capture import home
+
+# The contract tests (driver ↔ twin) run over every link: ``@both_links`` on a test that takes
+# ``sim_devices``. The others get the faithful pty link.
+both_links = pytest.mark.parametrize("sim_link", LINKS)
 
 
 @pytest.fixture()
-def sim_devices(request):
+def sim_link():
+    """How ``sim_devices`` connects the drivers to the twins (``devices.sim_link``)."""
+    return "pty"
+
+
+@pytest.fixture()
+def sim_devices(request, sim_link):
     """Drivers connected to a lockstep twin of the whole scanner (bean-curd phantom)."""
     phantom = getattr(request, "param", "bean-curd")
-    devs = open_devices(DevicesConfig(), speed=None, phantom=phantom)
+    cfg = dataclasses.replace(DevicesConfig(), sim_link=sim_link)
+    devs = open_devices(cfg, speed=None, phantom=phantom)
     yield devs
     devs.close()
     assert devs.world.motion.errors == [] and devs.world.force.errors == []

@@ -8,6 +8,7 @@ from sarco_gui.devices.motion import MotionController
 from sarco_gui.devices.protocols import DepthCamera, ForceTorqueSensor, MotionAxes
 from sarco_gui.devices.sim.clock import SimClock, parse_speed
 from sarco_gui.devices.transport import SerialTransport
+from tests.devices.conftest import both_links
 
 
 def test_lockstep_clock_steps_every_registered_twin():
@@ -49,6 +50,7 @@ def test_parse_speed_rejects(text):
         parse_speed(text)
 
 
+@both_links
 def test_real_drivers_and_twins_satisfy_the_same_protocols(sim_devices):
     assert isinstance(sim_devices.motion, MotionAxes)
     assert isinstance(sim_devices.force, ForceTorqueSensor)

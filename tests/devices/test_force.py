@@ -7,7 +7,7 @@ from sarco_gui.core.kinematics import probe_pose
 from sarco_gui.devices.force import GravityModel, calibrate_gravity
 from sarco_gui.devices.sim.phantoms import GELATIN_3PCT, SKIN, get_model
 from sarco_gui.devices.sim.tissue import ContactModel, indentation
-from tests.devices.conftest import homed
+from tests.devices.conftest import both_links, homed
 
 
 @pytest.mark.parametrize("tissue", [GELATIN_3PCT, SKIN])
@@ -53,6 +53,7 @@ def test_gravity_calibration_recovers_mass_and_bias():
         calibrate_gravity(raw[:3], [0, 1, 2])
 
 
+@both_links
 def test_twin_in_air_reads_weight_bias_and_noise(sim_devices):
     d = homed(sim_devices)
     d.sleep(0.5)
@@ -64,6 +65,7 @@ def test_twin_in_air_reads_weight_bias_and_noise(sim_devices):
     assert f.lost == 0 and f.parser.crc_errors == 0
 
 
+@both_links
 def test_twin_calibrate_then_press_to_2_5_n(sim_devices):
     d = homed(sim_devices)
     readings, angles = [], []
@@ -94,6 +96,7 @@ def test_twin_calibrate_then_press_to_2_5_n(sim_devices):
     assert d.world.force.last_indentation_mm == pytest.approx(delta, abs=0.01)
 
 
+@both_links
 def test_force_spike_and_dropout_faults(sim_devices):
     d = homed(sim_devices)
     d.world.inject("force-spike", newtons=15.0, duration_s=0.02)
@@ -106,6 +109,7 @@ def test_force_spike_and_dropout_faults(sim_devices):
     assert d.force.age_s() < 0.01
 
 
+@both_links
 def test_subject_moving_changes_the_contact(sim_devices):
     d = homed(sim_devices)
     ol = d.world.model.outline
@@ -121,3 +125,4 @@ def test_subject_moving_changes_the_contact(sim_devices):
     d.sleep(0.1)
     assert d.world.force.last_indentation_mm == pytest.approx(before + 3.0, abs=0.05)
     assert d.force.latest.fy > 2.0  # a jump the engine's subject-moved check can see
+

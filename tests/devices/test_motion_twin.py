@@ -3,7 +3,9 @@
 import pytest
 
 from sarco_gui.errors import DeviceError
-from tests.devices.conftest import homed
+from tests.devices.conftest import both_links, homed
+
+pytestmark = both_links  # every test here is a contract test of the driver and the twin
 
 
 def test_home_and_move_reach_targets(sim_devices):

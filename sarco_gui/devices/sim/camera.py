@@ -22,7 +22,7 @@ from sarco_gui.devices.sim.phantoms import Model
 from sarco_gui.errors import DeviceError
 from sarco_gui.vocabulary import DeviceKind
 
-__all__ = ["D435I", "DepthNoise", "SimulatedRealSense", "render_depth_mm"]
+__all__ = ["D435I", "DEPTH_MODES", "DepthNoise", "SimulatedRealSense", "render_depth_mm"]
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,15 @@ class Intrinsics:
 
 
 D435I = Intrinsics()
+# The D435i's depth modes with the full field of view: 848 × 480 is the 1280 × 720 image scaled
+# by 0.6625 (the focal length with it; 480 rows are 3 more than 720 × 0.6625, so its vertical
+# field is 0.6 % wider, as the real camera's intrinsics at 848 × 480 say). The twin's default is
+# 1280 × 720, as the real camera's driver; the smaller mode renders and deprojects 2.3× fewer
+# pixels (``devices.sim_camera_mode``, for tests that need a cloud, not its density).
+DEPTH_MODES = {
+    "1280x720": D435I,
+    "848x480": Intrinsics(848, 480, 674.5 * 0.6625, 674.5 * 0.6625, 423.5, 239.5),
+}
 
 
 @dataclass(frozen=True)

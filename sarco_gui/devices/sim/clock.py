@@ -71,8 +71,9 @@ class SimClock:
 
     def register_sync(self, wait: Callable[[], None]) -> None:
         """In lockstep mode, ``wait()`` runs after each :meth:`sleep` until the host has taken
-        what the twins wrote (see :meth:`PtyDevice.wait_drained`), so the host never falls
-        behind simulated time."""
+        what the twins wrote (see :class:`~sarco_gui.devices.sim.pty.PtyServer`), so the host
+        never falls behind simulated time. The in-memory link registers none: it delivers as
+        the twins write."""
         with self._lock:
             self._syncs.append(wait)
 

@@ -1,10 +1,10 @@
-"""Firmware simulator of the 6-axis force/torque sensor, on a pseudo-terminal.
+"""Firmware simulator of the 6-axis force/torque sensor (on a pseudo-terminal or in memory).
 
 The reading is what a sensor between the carriage and the probe would measure: the tissue's
 contact force (from :mod:`sarco_gui.devices.sim.tissue`, along the surface normal), plus the
 probe's weight turned into the sensor frame by the probe's orientation, plus a power-up bias, a
 slow drift and white noise (σ ≈ 0.05 N). Faults for tests: force spikes, dropouts, and the
-cable faults of :class:`PtyDevice`.
+cable faults of :class:`FirmwareEndpoint`.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import numpy as np
 from sarco_gui.core.kinematics import ProbePose
 from sarco_gui.devices.force_protocol import encode_frame
 from sarco_gui.devices.sim.clock import SimClock
+from sarco_gui.devices.sim.endpoint import FirmwareEndpoint
 from sarco_gui.devices.sim.phantoms import Model
-from sarco_gui.devices.sim.pty import PtyDevice
 from sarco_gui.devices.sim.tissue import ContactModel, indentation
 
 __all__ = ["ForceFirmware", "GRAVITY_M_S2"]
@@ -26,7 +26,7 @@ __all__ = ["ForceFirmware", "GRAVITY_M_S2"]
 GRAVITY_M_S2 = 9.81
 
 
-class ForceFirmware(PtyDevice):
+class ForceFirmware(FirmwareEndpoint):
     """Simulated F/T sensor. ``pose`` returns the probe's actual pose at the current time."""
 
     name = "force"
@@ -58,7 +58,6 @@ class ForceFirmware(PtyDevice):
         self._cmd = bytearray()
         super().__init__(seed)
         clock.register(self.step)
-        clock.register_sync(self.wait_drained)
 
     # --- host commands ----------------------------------------------------------------------
     def on_bytes(self, data: bytes) -> None:
@@ -118,5 +117,4 @@ class ForceFirmware(PtyDevice):
 
     def close(self) -> None:
         self.clock.unregister(self.step)
-        self.clock.unregister(self.wait_drained)
         super().close()

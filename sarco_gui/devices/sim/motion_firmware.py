@@ -1,4 +1,4 @@
-"""Firmware simulator of the 4-axis motion controller, on a pseudo-terminal.
+"""Firmware simulator of the 4-axis motion controller (on a pseudo-terminal or in memory).
 
 Speaks exactly the protocol of docs/protocols.md. Each axis has velocity and acceleration limits
 (trapezoidal profiles), a servo lag (first order, so the actual position trails the commanded
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from sarco_gui.devices.motion_protocol import AXES, FLAGS, LineFramer, Reply, encode, parse_line
 from sarco_gui.devices.sim.clock import SimClock
-from sarco_gui.devices.sim.pty import PtyDevice
+from sarco_gui.devices.sim.endpoint import FirmwareEndpoint
 from sarco_gui.errors import ProtocolError
 
 __all__ = ["AxisSpec", "MotionFirmware", "default_axes"]
@@ -106,8 +106,9 @@ class _Pending:
     action: object = field(default=None)
 
 
-class MotionFirmware(PtyDevice):
-    """The simulated controller. Register it with the clock; the host opens ``port``."""
+class MotionFirmware(FirmwareEndpoint):
+    """The simulated controller; it registers its step with the clock. A link (pty or memory,
+    see :class:`FirmwareEndpoint`) carries its bytes: :class:`SimWorld` attaches one."""
 
     name = "motion"
 
@@ -135,7 +136,6 @@ class MotionFirmware(PtyDevice):
         self._vel_active = False
         super().__init__(seed)
         clock.register(self.step)
-        clock.register_sync(self.wait_drained)
 
     # --- physics, status ------------------------------------------------------------------
     def step(self, t: float, dt: float) -> None:
@@ -360,5 +360,4 @@ class MotionFirmware(PtyDevice):
 
     def close(self) -> None:
         self.clock.unregister(self.step)
-        self.clock.unregister(self.wait_drained)
         super().close()

@@ -1,8 +1,10 @@
-"""A pseudo-terminal that a firmware simulator listens on, as a real device's UART would.
+"""A pseudo-terminal that a firmware twin listens on, as a real device's UART would.
 
 The host side opens ``port`` (``/dev/pts/N``) with pyserial exactly as it opens a USB-serial
-adapter; the simulator reads and writes the master end. Faults a cable can have are built in:
-unplugged (nothing in, nothing out) and garbled (random bytes corrupted on the way out).
+adapter; the server reads the master end in its own thread and hands the bytes to the
+firmware's :meth:`~sarco_gui.devices.sim.endpoint.FirmwareEndpoint.receive`, and writes what
+the firmware sends to the master end. This is the faithful link (the app and ``sarco scan
+--sim`` use it): the host's bytes cross a real tty, its reader thread and pyserial.
 """
 
 from __future__ import annotations
@@ -10,7 +12,6 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
-import random
 import select
 import struct
 import termios
@@ -18,30 +19,50 @@ import threading
 import time
 import tty
 
-__all__ = ["PtyDevice"]
+from sarco_gui.devices.sim.clock import SimClock
+from sarco_gui.devices.sim.endpoint import FirmwareEndpoint
+from sarco_gui.devices.transport import SerialTransport
+
+__all__ = ["PtyServer"]
 
 
-class PtyDevice:
-    """Base class of the firmware simulators: override :meth:`on_bytes`."""
+class PtyServer:
+    """Serve ``endpoint`` on a new pseudo-terminal; the host opens :attr:`port`.
 
-    name = "device"
+    In lockstep mode (``clock.lockstep``) the clock waits after each ``sleep`` until the host
+    has read what the twin wrote: first until the pty is drained (:meth:`wait_drained`), and
+    once :meth:`host_transport` has made the host's transport, until that transport has handed
+    every byte to its driver (:meth:`SerialTransport.wait_received`).
+    """
 
-    def __init__(self, seed: int = 0) -> None:
+    kind = "pty"
+
+    def __init__(self, endpoint: FirmwareEndpoint, clock: SimClock) -> None:
+        self.endpoint, self.clock = endpoint, clock
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line editing: bytes pass as they are
         os.set_blocking(self._master, False)
         self.port = os.ttyname(self._slave)
-        self.unplugged = False
-        self.garble_probability = 0.0
-        self.dropped_bytes = 0
-        self.errors: list[BaseException] = []  # firmware bugs, kept for tests to inspect
         self._host_idle = False
-        self.bytes_out = 0  # bytes handed to the host side (for lockstep synchronisation)
-        self._rng = random.Random(seed)
         self._wlock = threading.Lock()
         self._running = True
-        self._thread = threading.Thread(target=self._serve, name=f"{self.name}-pty", daemon=True)
+        self._sync = self.wait_drained
+        endpoint.attach(self, self._write)
+        clock.register_sync(self._sync)
+        self._thread = threading.Thread(target=self._serve, name=f"{endpoint.name}-pty",
+                                        daemon=True)
         self._thread.start()
+
+    def host_transport(self, baudrate: int) -> SerialTransport:
+        """The host's transport to this pty (pyserial, with its reader thread)."""
+        tr = SerialTransport(self.port, baudrate)
+        if self.clock.lockstep:
+            # the host's driver handles each step's bytes before simulated time moves on
+            fw = self.endpoint
+            self.clock.unregister(self._sync)
+            self._sync = lambda: tr.wait_received(lambda: fw.bytes_out)
+            self.clock.register_sync(self._sync)
+        return tr
 
     def pending_out(self) -> int:
         """Bytes written to the host that it has not read yet."""
@@ -53,7 +74,7 @@ class PtyDevice:
     def wait_drained(self, timeout_s: float = 0.5) -> None:
         """Wait (wall clock) until the host has read everything; give up after ``timeout_s``
         and stop waiting while nobody reads (a port that no host has opened)."""
-        if self.unplugged:
+        if self.endpoint.unplugged:
             return
         if self._host_idle:
             self._host_idle = self.pending_out() > 0
@@ -65,31 +86,19 @@ class PtyDevice:
                 return
             time.sleep(0.0001)
 
-    # --- to override ----------------------------------------------------------------------
-    def on_bytes(self, data: bytes) -> None:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    # --- I/O ------------------------------------------------------------------------------
-    def write(self, data: bytes) -> None:
-        """Send bytes to the host; when its buffer is full they are lost, like a UART overrun."""
-        if self.unplugged or not self._running:
-            return
-        if self.garble_probability:
-            b = bytearray(data)
-            for i in range(len(b)):
-                if self._rng.random() < self.garble_probability:
-                    b[i] = self._rng.randrange(256)
-            data = bytes(b)
+    def _write(self, data: bytes) -> int:
+        """The endpoint's sink: into the master end; a full buffer loses bytes (an overrun)."""
+        if not self._running:
+            return 0
         with self._wlock:
             try:
-                n = os.write(self._master, data)
-                self.bytes_out += n
-                self.dropped_bytes += len(data) - n
+                return os.write(self._master, data)
             except BlockingIOError:
-                self.dropped_bytes += len(data)
+                return 0
             except OSError as exc:
                 if exc.errno not in (errno.EIO, errno.EBADF):
                     raise
+                return 0
 
     def _serve(self) -> None:
         while self._running:
@@ -105,13 +114,10 @@ class PtyDevice:
                 continue
             except OSError:
                 return
-            if data and not self.unplugged:
-                try:
-                    self.on_bytes(data)
-                except Exception as exc:  # noqa: BLE001 - firmware must not die on a bad byte
-                    self.errors.append(exc)
+            self.endpoint.receive(data)
 
     def close(self) -> None:
+        self.clock.unregister(self._sync)
         self._running = False
         self._thread.join(timeout=1)
         for fd in (self._master, self._slave):
