@@ -126,3 +126,12 @@ def test_subject_moving_changes_the_contact(sim_devices):
     assert d.world.force.last_indentation_mm == pytest.approx(before + 3.0, abs=0.05)
     assert d.force.latest.fy > 2.0  # a jump the engine's subject-moved check can see
 
+
+def test_centre_ray_is_the_general_ray_intersection():
+    """The force twin's shortcut gives ray_hit's numbers exactly, rotated outline included."""
+    rng = np.random.default_rng(3)
+    for name in ("bean-curd", "thigh"):
+        ol = get_model(name).outline
+        a = rng.uniform(0, 2 * np.pi, 500)
+        dx, dy = np.cos(a), np.sin(a)
+        assert np.array_equal(ol.centre_ray(dx, dy), ol.ray_hit(ol.cx, ol.cy, dx, dy))

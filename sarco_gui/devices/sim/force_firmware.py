@@ -89,8 +89,9 @@ class ForceFirmware(FirmwareEndpoint):
         contact_robot = np.array([nx, ny, 0.0]) * f
         weight_robot = np.array([0.0, -self.probe_mass_kg * GRAVITY_M_S2, 0.0])
         force = R.T @ (contact_robot + weight_robot)
-        # torque about the sensor origin (100 mm up the probe axis) from the force at the face
-        torque = np.cross(np.array([0.0, -100.0e-3, 0.0]), force)
+        # torque about the sensor origin (100 mm up the probe axis) from the force at the face:
+        # (0, −0.1 m, 0) × F written out (np.cross costs more than the rest of the step)
+        torque = np.array([-100.0e-3 * force[2], 0.0, 100.0e-3 * force[0]])
         return force, torque
 
     def step(self, t: float, dt: float) -> None:

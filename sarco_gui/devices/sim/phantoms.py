@@ -61,6 +61,16 @@ class Ellipse:
         out = np.where(s1 >= 0, s1, np.where(s2 >= 0, s2, np.nan))
         return np.where(disc >= 0, out, np.nan)
 
+    def centre_ray(self, dx, dy) -> np.ndarray:
+        """``ray_hit`` for rays from the centre (unit or not): the same arithmetic, without the
+        cases such a ray cannot have (it always leaves the outline once). The force twin asks
+        this 1 000 times a simulated second."""
+        c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
+        ux = (c * dx + s * dy) / self.a
+        uy = (-s * dx + c * dy) / self.b
+        A = ux * ux + uy * uy
+        return np.sqrt(4 * A) / (2 * A)  # ray_hit's root with B = 0, C = −1
+
     def inside(self, x, y) -> np.ndarray:
         u, v = self._to_local(x, y)
         return u * u + v * v <= 1.0
