@@ -33,3 +33,16 @@ def scanned_session(tmp_path_factory):
         devs.close()
     assert engine.outcome[0] == "done"
     return folder
+
+
+# The twin for tests of the scan's logic (state machine, pause/resume, abort, e-stop, faults):
+# the same drivers, firmware protocol and physics, and engine, over the in-memory link with a
+# 2 ms physics step and the D435i's 848 × 480 depth mode — about 0.4× the CPU time of the
+# faithful defaults on a short scan (benchmarks/sim_bench.py). Tests of the device's fidelity
+# (force accuracy, cloud density, timing) keep the defaults.
+FAST_TWIN = {"sim_link": "memory", "sim_step_ms": 2.0, "sim_camera_mode": "848x480"}
+
+
+def fast_twin(cfg):
+    """``cfg`` (a :class:`sarco_gui.config.Config`) with :data:`FAST_TWIN` devices settings."""
+    return dataclasses.replace(cfg, devices=dataclasses.replace(cfg.devices, **FAST_TWIN))

@@ -32,3 +32,12 @@ def test_gui_bench_quick_3d_runs():
                         "--parts", "3d"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "targets met" in r.stdout and "3D: ≥ 20 redraws/s" in r.stdout
+
+
+def test_sim_bench_quick_runs():
+    """A device workout on the pty and the memory link (a few seconds), not the scans."""
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim_bench.py"), "--quick",
+                        "--variants", "memory"], capture_output=True, text=True, timeout=300,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "ratios against 'pty'" in r.stdout and "memory" in r.stdout

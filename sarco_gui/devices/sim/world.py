@@ -67,11 +67,11 @@ class SimWorld:
         if link not in LINKS:
             raise ConfigError(f"devices.sim_link must be one of {', '.join(LINKS)}, "
                               f"got {link!r}")
-        self.model: Model = get_model(phantom)
-        self.link = link
         if camera_mode not in DEPTH_MODES:
             raise ConfigError(f"devices.sim_camera_mode must be one of "
                               f"{', '.join(DEPTH_MODES)}, got {camera_mode!r}")
+        self.model: Model = get_model(phantom)
+        self.link = link
         self.clock = SimClock(speed, step_s)
         self.motion = MotionFirmware(self.clock, seed=seed)
         self.force = ForceFirmware(self.clock, self.model, self.probe_pose, seed=seed + 1)
