@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sarco_gui.devices.force_protocol import FrameParser, Wrench
-from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.devices.transport import Transport
 from sarco_gui.errors import DeviceError
 from sarco_gui.vocabulary import DeviceKind
 
@@ -93,7 +93,7 @@ class ForceSensor:
 
     Parameters
     ----------
-    transport : SerialTransport
+    transport : Transport
     now : callable
         Clock that time-stamps arrivals (the simulated clock for the twin).
     rate_hz : float
@@ -103,7 +103,7 @@ class ForceSensor:
     kind = DeviceKind.FORCE
     driver = "binary F/T frames over pyserial"
 
-    def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
+    def __init__(self, transport: Transport, now: Callable[[], float] = time.monotonic,
                  rate_hz: float = 500.0, history: int = 4096) -> None:
         self.transport = transport
         self.now = now

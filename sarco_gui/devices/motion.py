@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 
 from sarco_gui.devices.motion_protocol import AXES, LineFramer, Reply, Status, encode, parse_line
-from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.devices.transport import Transport
 from sarco_gui.errors import DeviceError, ProtocolError
 from sarco_gui.vocabulary import DeviceKind
 
@@ -43,8 +43,8 @@ class MotionController:
 
     Parameters
     ----------
-    transport : SerialTransport
-        The line to the controller.
+    transport : Transport
+        The line to the controller (a serial port, or a twin's in-memory link).
     now : callable
         Clock used to time-stamp status arrival (the simulated clock for the twin).
     reply_timeout_s : float
@@ -55,7 +55,7 @@ class MotionController:
     kind = DeviceKind.MOTION
     driver = "sarco line protocol over pyserial"
 
-    def __init__(self, transport: SerialTransport, now: Callable[[], float] = time.monotonic,
+    def __init__(self, transport: Transport, now: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
                  reply_timeout_s: float = 0.1) -> None:
         self.transport = transport

@@ -11,12 +11,32 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from typing import Protocol, runtime_checkable
 
 import serial
 
 from sarco_gui.errors import DeviceError
 
-__all__ = ["SerialTransport"]
+__all__ = ["SerialTransport", "Transport"]
+
+
+@runtime_checkable
+class Transport(Protocol):
+    """What a driver needs of its byte pipe: :class:`SerialTransport`, or the twins'
+    in-memory link (:class:`sarco_gui.devices.sim.memory.MemoryTransport`)."""
+
+    port: str
+    connected: bool
+    bytes_in: int
+
+    def open(self, on_data: Callable[[bytes], None],
+             on_lost: Callable[[Exception], None] | None = None) -> None: ...
+
+    def write(self, data: bytes) -> None: ...
+
+    def close(self) -> None: ...
+
+    def wait_received(self, total: Callable[[], int], timeout_s: float = 1.0) -> None: ...
 
 log = logging.getLogger(__name__)
 

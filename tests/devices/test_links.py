@@ -8,7 +8,10 @@ import pytest
 
 from sarco_gui.config import DevicesConfig
 from sarco_gui.devices.factory import open_devices
-from sarco_gui.devices.sim.memory import MemoryTransport
+from sarco_gui.devices.sim.clock import SimClock
+from sarco_gui.devices.sim.memory import MemoryLink, MemoryTransport
+from sarco_gui.devices.sim.motion_firmware import MotionFirmware
+from sarco_gui.devices.transport import SerialTransport, Transport
 from sarco_gui.errors import DeviceError
 from tests.devices.conftest import both_links, homed
 
@@ -116,3 +119,10 @@ def test_a_twin_that_goes_away_is_a_lost_line():
             d.motion.stop()
     finally:
         d.close()
+
+
+def test_both_transports_have_the_drivers_interface():
+    assert isinstance(SerialTransport("/dev/null"), Transport)
+    fw = MotionFirmware(SimClock(None))
+    assert isinstance(MemoryLink(fw).host_transport(), Transport)
+    fw.close()
