@@ -35,9 +35,9 @@ VARIANTS = {  # name → [devices] overrides; the first is the baseline
     "memory": {"sim_link": "memory"},
     "memory, 2 ms step": {"sim_link": "memory", "sim_step_ms": 2.0},
     "memory, 848x480": {"sim_link": "memory", "sim_camera_mode": "848x480"},
-    "memory, 2 ms, 848x480": {"sim_link": "memory", "sim_step_ms": 2.0,  # tests' FAST_TWIN
+    "memory, 2 ms, 848x480": {"sim_link": "memory", "sim_step_ms": 2.0,
                               "sim_camera_mode": "848x480"},
-    "memory, 2 ms, 848x480, US 5 fps": {"sim_link": "memory", "sim_step_ms": 2.0,
+    "memory, 2 ms, 848x480, US 5 fps": {"sim_link": "memory", "sim_step_ms": 2.0,  # FAST_TWIN
                                         "sim_camera_mode": "848x480",
                                         "sim_ultrasound_fps": 5.0},
 }

@@ -37,10 +37,12 @@ def scanned_session(tmp_path_factory):
 
 # The twin for tests of the scan's logic (state machine, pause/resume, abort, e-stop, faults):
 # the same drivers, firmware protocol and physics, and engine, over the in-memory link with a
-# 2 ms physics step and the D435i's 848 × 480 depth mode — about 0.4× the CPU time of the
-# faithful defaults on a short scan (benchmarks/sim_bench.py). Tests of the device's fidelity
-# (force accuracy, cloud density, timing) keep the defaults.
-FAST_TWIN = {"sim_link": "memory", "sim_step_ms": 2.0, "sim_camera_mode": "848x480"}
+# 2 ms physics step, the D435i's 848 × 480 depth mode and B-mode at 5 fps (a frame every 0.2 s,
+# inside the engine's 0.35 s ultrasound watchdog) — 0.33 – 0.42× the CPU time of the faithful
+# defaults on a short scan (benchmarks/sim_bench.py). Tests of the device's fidelity (force
+# accuracy, cloud density, frame rates, timing) keep the defaults.
+FAST_TWIN = {"sim_link": "memory", "sim_step_ms": 2.0, "sim_camera_mode": "848x480",
+             "sim_ultrasound_fps": 5.0}
 
 
 def fast_twin(cfg):
