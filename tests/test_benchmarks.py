@@ -92,3 +92,13 @@ def test_gui_bench_quick_3d_draws_the_clouds():
     out = _bench("gui_bench.py", "--parts", "3d", timeout=300)
     _assert_met(out, untimed=["3D: 8 full-band clouds drawn, thinned to the point budget"],
                 timing=["3D: ≥ 20 redraws/s with 8 full-band clouds"])
+
+
+
+def test_sim_bench_quick_runs():
+    """A device workout on the pty and the memory link (a few seconds), not the scans."""
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim_bench.py"), "--quick",
+                        "--variants", "memory"], capture_output=True, text=True, timeout=300,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "ratios against 'pty'" in r.stdout and "memory" in r.stdout
