@@ -17,7 +17,8 @@ os.environ["XDG_CACHE_HOME"] = os.path.join(_home, "cache")
 
 @pytest.fixture(scope="session")
 def scanned_run(tmp_path_factory):
-    """A short simulated scan of the bean-curd twin (θ −10 … 0°), run once: the session folder
+    """A short simulated scan of the bean-curd twin (θ −10 … 0°, the fast twin), run once: the
+    session folder
     its writer wrote and the records the scanning window would have been sent meanwhile (the
     scan process's display copies). Read them only; copy the folder (``session_copy``) to
     damage it."""
@@ -26,7 +27,7 @@ def scanned_run(tmp_path_factory):
     from sarco_gui.runner import run_scan
     from sarco_gui.runner.child import for_display
 
-    cfg = Config()
+    cfg = fast_twin(Config())
     cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-10.0,
                                                             theta_end_deg=0.0))
     folder = tmp_path_factory.mktemp("scanned") / "20261213-120000_subj_abcdef"

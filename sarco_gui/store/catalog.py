@@ -327,6 +327,17 @@ class SessionData:
             return None
         return _read_truth(path)
 
+    def planned_path(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``path.csv``: the planned sweep's (θ, r, ψ) arrays; None if the session did not
+        keep it (sessions before it was saved) or it cannot be read."""
+        try:
+            rows = np.loadtxt(self.folder / "path.csv", delimiter=",", skiprows=1, ndmin=2)
+        except (OSError, ValueError):
+            return None
+        if rows.shape[1] != 3 or not len(rows) or not np.isfinite(rows).all():
+            return None
+        return rows[:, 0], rows[:, 1], rows[:, 2]
+
     def scan_plane_points(self) -> np.ndarray | None:
         """``clouds/scan_plane_xy.npy``, the (N, 2) mm points the arcs were fitted to; None if
         the session did not keep them or the file cannot be read."""

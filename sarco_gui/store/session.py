@@ -44,6 +44,8 @@ SCHEMA_VERSION = 1
 TELEMETRY_COLUMNS = ["t_s", "state", "z_mm", "r_mm", "theta_deg", "psi_deg", "force_n",
                      "force_setpoint_n"]
 FRAME_COLUMNS = ["index", "t_s", "theta_deg", "psi_deg", "r_mm", "force_n", "file"]
+PATH_FILE = "path.csv"  # the planned sweep: r and ψ for every θ
+PATH_COLUMNS = ["theta_deg", "r_mm", "psi_deg"]
 
 
 def new_session_dir(root: Path, subject: str) -> Path:
@@ -186,7 +188,12 @@ class SessionWriter:
     def _on_PathRecord(self, rec: R.PathRecord) -> None:  # noqa: N802
         self.meta["path"] = {"mode": rec.mode, "n_points": int(len(rec.theta_deg)),
                              "theta_range_deg": [float(np.min(rec.theta_deg)),
-                                                 float(np.max(rec.theta_deg))]}
+                                                 float(np.max(rec.theta_deg))],
+                             "file": PATH_FILE}
+        path = self.folder / PATH_FILE
+        with self._writing(path):
+            np.savetxt(path, np.column_stack([rec.theta_deg, rec.r_mm, rec.psi_deg]),
+                       fmt="%.4f", delimiter=",", header=",".join(PATH_COLUMNS), comments="")
         self._save_meta()
 
     def _on_FrameRecord(self, r: R.FrameRecord) -> None:  # noqa: N802

@@ -93,6 +93,10 @@ def session_records(data: SessionData, problems: list[str]) -> list[R.Record]:
             pts = np.empty((0, 2))
         recs.append(R.FitRecord(math.nan, data.fit, pts,
                                 np.asarray(data.fit.get("outliers", []), dtype=np.int64)))
+    path = data.planned_path()
+    if path is not None:
+        mode = str((meta.get("path") or {}).get("mode", "continuous"))
+        recs.append(R.PathRecord(math.nan, *path, mode))
     return recs
 
 

@@ -7,10 +7,13 @@ from sarco_gui.devices.factory import open_devices
 from sarco_gui.devices.sim.faults import FaultInjector
 from sarco_gui.runner import reuse_fit, run_scan
 from sarco_gui.store.summary import summarize
+from tests.conftest import fast_twin
 
 
-def config(**scan) -> Config:
-    cfg = Config()
+def config(faithful: bool = False, **scan) -> Config:
+    """A configuration with these ``scan`` settings, on the fast twin (tests/conftest.py
+    FAST_TWIN) unless ``faithful``: the defaults of every device, over pseudo-terminals."""
+    cfg = Config() if faithful else fast_twin(Config())
     return dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan)) if scan else cfg
 
 
@@ -48,8 +51,10 @@ def scan(folder, cfg=None, fault=None, phantom="bean-curd", subscribers=(), sett
 
 @pytest.fixture(scope="session")
 def full_scan(tmp_path_factory):
-    """One whole continuous scan of the bean-curd twin, shared by the tests that read it."""
-    return scan(tmp_path_factory.mktemp("scan") / "session")
+    """One whole continuous scan of the bean-curd twin with every device at its faithful
+    defaults, over pseudo-terminals (the suite's one end-to-end scan), shared by the tests
+    that read it."""
+    return scan(tmp_path_factory.mktemp("scan") / "session", config(faithful=True))
 
 
 SHORT = dict(theta_start_deg=-20.0, theta_end_deg=0.0)  # fault tests need only a few degrees

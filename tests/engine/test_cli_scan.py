@@ -12,13 +12,20 @@ import pytest
 
 from sarco_gui.cli import main
 from sarco_gui.store.summary import summarize
+from tests.conftest import FAST_TWIN
 
 SARCO = str(Path(sys.executable).with_name("sarco"))
 
 
-def _short_config(tmp_path):
+def _fast_twin_toml() -> str:
+    """tests/conftest.py FAST_TWIN as a [devices] section of a configuration file."""
+    return "[devices]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in FAST_TWIN.items())
+
+
+def _short_config(tmp_path, scan: bool = True):
     cfg = tmp_path / "short.toml"
-    cfg.write_text("[scan]\ntheta_start_deg = -15.0\ntheta_end_deg = 0.0\n")
+    short = "[scan]\ntheta_start_deg = -15.0\ntheta_end_deg = 0.0\n" if scan else ""
+    cfg.write_text(short + _fast_twin_toml())
     return cfg
 
 
@@ -68,7 +75,8 @@ def test_summary_of_something_that_is_not_a_session(tmp_path, capsys):
 
 def test_a_killed_scan_leaves_a_readable_session(tmp_path):
     folder = tmp_path / "killed"
-    p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "4", "--out", str(folder)],
+    p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "4", "--config",
+                          str(_short_config(tmp_path, scan=False)), "--out", str(folder)],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         deadline = time.monotonic() + 240

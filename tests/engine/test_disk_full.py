@@ -17,6 +17,7 @@ from sarco_gui.config import Config
 from sarco_gui.records import FaultKind, Outcome, State
 from sarco_gui.runner import run_scan
 from sarco_gui.store.summary import summarize
+from tests.engine.test_cli_scan import _short_config
 from tests.engine.test_steps import SHORT, config, in_sweep_after, when
 from tests.fakes import instant_devices
 
@@ -81,8 +82,7 @@ def test_a_full_disk_mid_sweep_is_a_fault_that_names_the_write_and_retracts(smal
 
 
 def test_sarco_scan_on_a_disk_that_fills_up_exits_with_the_fault_status(small_disk, tmp_path):
-    cfg = tmp_path / "short.toml"
-    cfg.write_text("[scan]\ntheta_start_deg = -15.0\ntheta_end_deg = 0.0\n")
+    cfg = _short_config(tmp_path)
     folder = small_disk / "session"
     p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "max", "--config", str(cfg),
                           "--out", str(folder)], stdout=subprocess.PIPE,

@@ -13,10 +13,11 @@ from sarco_gui.config import Config
 from sarco_gui.gui.windows.main_window import MainWindow
 from sarco_gui.store.summary import summarize
 from sarco_gui.vocabulary import State
+from tests.conftest import fast_twin
 
 
 def _window(qtbot, tmp_path, **scan):
-    cfg = Config()
+    cfg = fast_twin(Config())  # the scan's logic and the window, not the device's fidelity
     cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan))
     opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"])
     win = MainWindow(cfg, opts)
@@ -148,7 +149,7 @@ def test_a_window_that_goes_away_mid_sweep_aborts_the_scan_and_retracts(qtbot, t
     assert meta["state"] == "aborted"
     with open(folder / "telemetry.csv", newline="") as f:
         last = list(csv.DictReader(f))[-1]
-    assert float(last["r_mm"]) >= 179.0  # retracted
+    assert float(last["r_mm"]) >= Config().scan.retract_r_mm - 1.0  # retracted
 
 
 def test_a_scan_that_cannot_write_its_session_says_why(qtbot, tmp_path, monkeypatch):

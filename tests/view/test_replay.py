@@ -68,8 +68,10 @@ def test_clouds_fit_and_path(live, replayed, scanned_run):
     assert live.fit == replayed.fit and live.fit["arcs"]
     assert np.array_equal(live.points_xy, replayed.points_xy) and len(live.points_xy) > 100
     assert np.array_equal(live.outliers_xy, replayed.outliers_xy)
-    # sessions keep only the planned path's summary, so only the live model has its points
-    assert live.path is not None and replayed.path is None
+    # the planned path (path.csv keeps it to 1e-4 mm and degrees)
+    assert live.path is not None and replayed.path is not None
+    assert np.allclose(live.path.xy_mm, replayed.path.xy_mm, atol=1e-3)
+    assert np.allclose(live.path.r_mm, replayed.path.r_mm, atol=1e-4)
     faces = np.hypot(live.path.xy_mm[:, 0], live.path.xy_mm[:, 1])
     assert faces == pytest.approx(live.path.r_mm)
 
