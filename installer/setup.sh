@@ -2,7 +2,8 @@
 # sarco_gui set-up: one script behind the README's two commands.
 #
 #   bash installer/setup.sh app   [ARGS...]  install everything, then launch `sarco-gui --sim ARGS...`
-#   bash installer/setup.sh test  [ARGS...]  install everything, then run the whole test suite (pytest ARGS...)
+#   bash installer/setup.sh test  [ARGS...]  install everything, then run the whole test suite (pytest ARGS...,
+#                                            on every core: SARCO_TEST_WORKERS=N to choose)
 #   bash installer/setup.sh install          install everything and stop
 #
 # "Everything" is: the Debian/Ubuntu system libraries that Qt, open3d and pyrealsense2 load at run
@@ -91,5 +92,7 @@ case "$mode" in
     exec "$VENV/bin/sarco-gui" --sim "$@" ;;
   test)
     export QT_QPA_PLATFORM=${QT_QPA_PLATFORM:-offscreen}
-    exec "$VENV/bin/python" -m pytest "$@" ;;
+    # one worker per core, each test file on one worker (its session fixtures built once);
+    # SARCO_TEST_WORKERS=0 runs everything in this process
+    exec "$VENV/bin/python" -m pytest -n "${SARCO_TEST_WORKERS:-auto}" --dist loadfile "$@" ;;
 esac

@@ -75,7 +75,7 @@ def test_summary_of_something_that_is_not_a_session(tmp_path, capsys):
 
 def test_a_killed_scan_leaves_a_readable_session(tmp_path):
     folder = tmp_path / "killed"
-    p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "4", "--config",
+    p = subprocess.Popen([SARCO, "scan", "--sim", "--speed", "max", "--config",
                           str(_short_config(tmp_path, scan=False)), "--out", str(folder)],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
@@ -99,8 +99,7 @@ def test_a_killed_scan_leaves_a_readable_session(tmp_path):
     assert s["state"] == "interrupted"
     assert s["n_frames"] > 20 and s["n_clouds"] == 8 and s["fit"]["algebraic"] is not None
     # the sweep had begun (force held near the set point; the control quality itself is
-    # measured by test_scan and scan_bench: a run at 4× real time on a loaded machine may
-    # have only its first, least settled second of sweep here)
+    # measured by test_scan and scan_bench)
     assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.4)
     assert not any("missing" in p for p in s["problems"])
     meta = json.loads((folder / "session.json").read_text())  # never half written

@@ -83,23 +83,36 @@ def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
     assert "retracted" in win.outcome[1]
 
 
-@pytest.mark.parametrize("how", ["button", "shortcut"])
-def test_pause_and_resume_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
-    win = _window(qtbot, tmp_path, theta_start_deg=-20.0, theta_end_deg=0.0)
+def test_pause_and_resume_from_the_button_and_the_shortcut(qtbot, tmp_path):
+    """One scan, paused and resumed twice: by the button then Ctrl+P, by Ctrl+P then the
+    button (every way of pressing, each as a pause and as a resume)."""
+    win = _window(qtbot, tmp_path, theta_start_deg=-30.0, theta_end_deg=0.0)
 
-    def press():
+    def press(how):
         if how == "button":
             qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
         else:
             qtbot.keyClick(win, Qt.Key.Key_P, Qt.KeyboardModifier.ControlModifier)
+
+    seen, finished = [], []
+    win.bridge.record.connect(seen.append)
+    win.scan_finished.connect(finished.append)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
-    press()
-    qtbot.waitUntil(lambda: win.state == State.PAUSED, timeout=60_000)
-    assert win.pause_btn.text() == "Resume"
-    with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
-        press()
-    assert sig.args == ["done"]
+    for pause, resume in (("button", "shortcut"), ("shortcut", "button")):
+        sweeps = sum(isinstance(r, R.StateChanged) and r.new == State.SWEEP for r in seen)
+        qtbot.waitUntil(lambda n=sweeps: _engine_in(win, State.SWEEP) and sum(
+            isinstance(r, R.StateChanged) and r.new == State.SWEEP for r in seen) > n,
+            timeout=300_000)
+        press(pause)
+        qtbot.waitUntil(lambda: win.state == State.PAUSED, timeout=60_000)
+        assert win.pause_btn.text() == "Resume"
+        press(resume)
+        qtbot.waitUntil(lambda: win.state != State.PAUSED, timeout=60_000)
+        assert win.pause_btn.text() == "Pause"
+    qtbot.waitUntil(lambda: bool(finished), timeout=300_000)
+    assert finished == ["done"]
+    assert [r.old for r in seen if isinstance(r, R.StateChanged)
+            and r.new == State.PAUSED] == [State.SWEEP, State.SWEEP]
 
 
 def test_devices_that_cannot_open_are_reported_and_nothing_is_left_running(qtbot, tmp_path):
@@ -175,7 +188,8 @@ def test_a_window_that_stops_answering_pauses_the_scan(qtbot, tmp_path):
     the probe off when the window's heartbeat stops, and the operator resumes."""
     import time
 
-    win = _window(qtbot, tmp_path, window_timeout_s=2.0)  # the whole arc: a long sweep
+    win = _window(qtbot, tmp_path, window_timeout_s=2.0,  # a long sweep: 50°
+                  theta_start_deg=-41.5, theta_end_deg=8.5)
     seen = []
     win.bridge.record.connect(seen.append)
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
