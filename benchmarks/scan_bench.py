@@ -50,8 +50,9 @@ def thickness(folder: Path) -> np.ndarray:
     return np.array(th)
 
 
-def one_scan(mode: str, quick: bool, root: Path) -> dict:
+def one_scan(mode: str, quick: bool, root: Path, link: str = "pty") -> dict:
     cfg = Config()
+    cfg = dataclasses.replace(cfg, devices=dataclasses.replace(cfg.devices, sim_link=link))
     scan = dataclasses.replace(cfg.scan, mode=mode)
     if quick:
         scan = dataclasses.replace(scan, theta_start_deg=-20.0, theta_end_deg=0.0)
@@ -123,10 +124,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a 20° sweep")
     Targets.add_arguments(ap)
     ap.add_argument("--modes", default="continuous,stepwise")
+    ap.add_argument("--link", choices=("pty", "memory"), default="pty",
+                    help="how the drivers reach the twins (the same physics either way; "
+                    "default: the pseudo-terminals, as the app)")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         for mode in a.modes.split(","):
-            report(mode, one_scan(mode, a.quick, Path(tmp)))
+            report(mode, one_scan(mode, a.quick, Path(tmp), a.link))
     return target.finish(a.check, a.check_accuracy)
 
 

@@ -71,9 +71,10 @@ def test_fit_bench_quick_meets_its_accuracy_targets():
 
 
 def test_scan_bench_quick_meets_its_load_independent_targets():
-    """A 20° continuous scan in lockstep simulated time (about 30 s on an idle 2-core machine,
-    a minute under load)."""
-    out = _bench("scan_bench.py", "--modes", "continuous", timeout=900)
+    """A 20° continuous scan in lockstep simulated time, the twin's physics at its faithful
+    defaults over the in-memory link (the pseudo-terminals are the end-to-end scan's, in
+    tests/engine/test_scan.py)."""
+    out = _bench("scan_bench.py", "--modes", "continuous", "--link", "memory", timeout=900)
     assert "radial force SD" in out
     _assert_met(out, untimed=["continuous: reaches Done",
                               "continuous: force 2.50 N with SD ≤ 0.08 N",

@@ -19,6 +19,7 @@ from sarco_gui.gui.windows.main_window import MainWindow
 T = np.arange(0, 300, 0.01)
 Y = 2.5 + 0.05 * np.random.default_rng(1).standard_normal(len(T))
 LENGTHS = range(500, 20_000, 37)
+SETTLE_S = 0.015  # a range that still moves after this: the loop (400+ changes a second)
 
 
 def _restless_lengths(qtbot, follow_data: bool) -> list[tuple[int, int, int]]:
@@ -53,7 +54,7 @@ def _restless(qtbot, follow_data: bool, width: int) -> list[tuple[int, int, int]
             set_time_span(w, T[0], T[n - 1])
         qtbot.wait(1)  # the repaint and the range change it may bring
         changes[0] = 0
-        t_end = time.monotonic() + 0.03
+        t_end = time.monotonic() + SETTLE_S
         while time.monotonic() < t_end:
             qtbot.wait(1)
         if changes[0] > 2:  # nothing was changed since: the range must stay put
