@@ -57,7 +57,8 @@ class ScanEngine:
         self.state = State.IDLE
         self.session_id = uuid.uuid4().hex[:12]
         self.outcome: tuple[Outcome, str] | None = None
-        self.subscriber_errors = 0  # exceptions of non-critical subscribers (logged)
+        self.subscriber_errors = 0  # exceptions of non-critical subscribers
+        self._failed_subscribers: set[int] = set()  # those whose first failure was logged
         self._subscribers: list[tuple[Callable[[R.Record], None], bool]] = []
         self._critical_failure: str | None = None
         self._pause, self._resume = threading.Event(), threading.Event()
@@ -89,9 +90,12 @@ class ScanEngine:
                         log.exception("critical subscriber %r failed on %s", cb,
                                       type(rec).__name__)
                         self._critical_failure = str(exc) or type(exc).__name__
-                else:
+                else:  # the first failure with its traceback; the rest are only counted
                     self.subscriber_errors += 1
-                    log.exception("subscriber %r failed on %s", cb, type(rec).__name__)
+                    if id(cb) not in self._failed_subscribers:
+                        self._failed_subscribers.add(id(cb))
+                        log.exception("subscriber %r failed on %s (its further failures are "
+                                      "counted, not logged)", cb, type(rec).__name__)
 
     def now(self) -> float:
         return self.devs.now()

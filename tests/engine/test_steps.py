@@ -280,7 +280,7 @@ def test_pause_resume_and_abort_from_another_thread():
     eng.subscribe(watch)
     # the fakes run far faster than real time: hold the engine back so a thread can catch it
     real_sleep = devs.sleep
-    devs.sleep = lambda dt: (threading.Event().wait(dt / 20), real_sleep(dt))
+    devs.sleep = lambda dt: (threading.Event().wait(dt / 40), real_sleep(dt))
     eng.start()
     assert in_sweep.wait(30)
     eng.pause()
@@ -416,12 +416,14 @@ def test_a_probe_of_implausible_weight_stops_at_the_force_calibration(tmp_path):
 
 
 # --- subscribers ------------------------------------------------------------------------------
-def test_a_failing_display_subscriber_is_counted_and_never_stops_the_scan(tmp_path):
+def test_a_failing_display_subscriber_is_counted_and_never_stops_the_scan(tmp_path, caplog):
     def broken(rec):
         raise RuntimeError("a broken display")
     run = Run(tmp_path / "s", subscribers=(broken,))
     assert run.engine.outcome[0] == Outcome.DONE
     assert run.engine.subscriber_errors == len(run.records)
+    logged = [r for r in caplog.records if "a broken display" in (r.exc_text or "")]
+    assert len(logged) == 1  # its first failure, with the traceback; the rest counted
 
 
 def test_a_failing_critical_subscriber_is_a_fault_that_retracts(tmp_path):
