@@ -226,7 +226,7 @@ class SpringForce:
         self.mass_kg, self.bias = mass_kg, np.asarray(bias_n, dtype=float)
         self.spike_n = 0.0  # added to the reading (a knock on the probe)
         self.silent = False  # the stream stopped
-        self._t = 0.0
+        self._last = 0.0  # when the last reading came
 
     def reading(self) -> np.ndarray:
         p = self.motion.pos
@@ -245,7 +245,9 @@ class SpringForce:
         return Wrench(0, 0, float(f[0]), float(f[1]), float(f[2]), 0.0, 0.0, 0.0)
 
     def age_s(self) -> float:
-        return math.inf if self.silent else 0.0
+        if not self.silent:
+            self._last = self.clock.now()
+        return self.clock.now() - self._last
 
     def mean_force(self, since_s: float) -> np.ndarray:
         if self.silent:

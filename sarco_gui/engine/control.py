@@ -21,9 +21,48 @@ from sarco_gui.records import DeviceKind, FaultKind, Outcome
 if TYPE_CHECKING:  # pragma: no cover
     from sarco_gui.engine.context import StepContext
 
-__all__ = ["Control"]
+__all__ = ["Control", "StreamWatch"]
 
 log = logging.getLogger(__name__)
+
+
+class StreamWatch:
+    """How long each stream has been silent *while this host was running*.
+
+    A stream's age (time since its last datum arrived) also grows while the host itself is
+    stalled — descheduled by a loaded PC, a garbage collection, a USB-serial adapter holding
+    bytes back — and the host cannot tell a silent device from its own stall by the age alone:
+    the bytes that arrived meanwhile are still waiting for a reader thread. So the watchdog
+    counts, between consecutive checks, at most ``clip_s`` (two control periods) of the time
+    that passed: a stall of the host adds two periods, not its length, and the backlog is read
+    before the next check. A stream that is really silent grows by one period per check, as
+    before, and trips at its limit; one that goes silent during a stall trips that much later
+    (the host could not have acted meanwhile anyway).
+    """
+
+    def __init__(self, clip_s: float) -> None:
+        self.clip_s = clip_s
+        self._t: float | None = None
+        self._age: dict = {}
+        self.silent: dict = {}  # stream → observed silence (s)
+        self.stalls = 0  # checks that came late (the host was stalled)
+
+    def observe(self, t: float, ages: dict) -> dict:
+        dt = 0.0 if self._t is None else max(t - self._t, 0.0)
+        seen = min(dt, self.clip_s)
+        if dt > self.clip_s:
+            self.stalls += 1
+        for k, age in ages.items():
+            prev = self._age.get(k)
+            if prev is None:
+                self.silent[k] = min(age, self.clip_s)
+            elif age < prev + dt - 1e-9:  # something arrived since the last check
+                self.silent[k] = min(age, seen)
+            else:
+                self.silent[k] = min(age, self.silent.get(k, 0.0) + seen)
+            self._age[k] = age
+        self._t = t
+        return {k: self.silent[k] for k in ages}
 
 
 class Control:
@@ -36,6 +75,7 @@ class Control:
         self._soft_warned = False
         self.slow = 1.0  # sweep speed factor: 0.3 above the soft force limit
         self.estop_lock = None  # the engine's: a retract re-enables the drives only under it
+        self.streams = StreamWatch(2 * ctx.cfg.scan.control_period_s)
 
     # --- every period -------------------------------------------------------------------------
     def tick(self, checks: bool = True):
@@ -74,17 +114,23 @@ class Control:
         return st
 
     def watch_streams(self, in_contact: bool, strict: bool = False) -> None:
-        """The watchdogs: no data from a stream for its limit → fault (and retract if in
-        contact). The ultrasound is watched only near the skin (and at connection)."""
+        """The watchdogs: no data from a stream for its limit, while this host was running
+        (:class:`StreamWatch`) → fault (and retract if in contact). The ultrasound is watched
+        only near the skin (and at connection, when every stream must have started)."""
         ctx, sc = self.ctx, self.ctx.cfg.scan
         if strict:  # at connection: give every stream a moment to start
             ctx.devs.sleep(max(sc.watchdog_s, 0.2))
-        streams = [(DeviceKind.MOTION, ctx.devs.motion.status_age_s(), sc.watchdog_s),
-                   (DeviceKind.FORCE, ctx.devs.force.age_s(), sc.watchdog_s)]
+        ages = {DeviceKind.MOTION: ctx.devs.motion.status_age_s(),
+                DeviceKind.FORCE: ctx.devs.force.age_s(),
+                DeviceKind.ULTRASOUND: ctx.devs.ultrasound.age_s()}
+        silent = self.streams.observe(ctx.now(), ages)
+        if strict:  # at connection every stream must have started: the plain age
+            silent = ages
+        limits = {DeviceKind.MOTION: sc.watchdog_s, DeviceKind.FORCE: sc.watchdog_s}
         if in_contact or strict:
-            streams.append((DeviceKind.ULTRASOUND, ctx.devs.ultrasound.age_s(),
-                            max(sc.watchdog_s, sc.ultrasound_watchdog_s)))
-        for kind, age, limit in streams:
+            limits[DeviceKind.ULTRASOUND] = max(sc.watchdog_s, sc.ultrasound_watchdog_s)
+        for kind, limit in limits.items():
+            age = silent[kind]
             if age > limit:
                 if in_contact:
                     self.emergency_retract()

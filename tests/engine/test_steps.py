@@ -458,3 +458,43 @@ def test_a_fault_before_homing_says_the_probe_is_retracted_not_that_the_retract_
     assert state == Outcome.FAULT and "no data from the force sensor" in reason
     assert reason.endswith("probe retracted") and "RETRACT FAILED" not in reason
     assert not [c for c in devs.motion.commands if c[0] in ("MOVE", "VEL")]
+
+
+def _reader_that_stalls_with_the_host(devs):
+    """The force readings reach the host through a reader that runs only while the host does;
+    returns ``stall(seconds)``: the host descheduled that long (the readings wait meanwhile, to
+    be read after it)."""
+    last, stalled = {"t": 0.0}, []
+
+    def reader(t, dt):
+        if not stalled:
+            last["t"] = t
+    devs.motion.clock.steppers.append(reader)
+    devs.force.age_s = lambda: devs.now() - last["t"]
+
+    def stall(seconds):
+        stalled.append(True)
+        devs.motion.clock.sleep(seconds)
+        stalled.clear()
+    return stall
+
+
+def test_a_stalled_host_is_not_a_silent_device(tmp_path):
+    """A loaded PC stops the scan's process for 0.3 s mid-sweep: the streams' ages say 0.3 s,
+    but the devices were not silent while the host could look (the old watchdog faulted)."""
+    devs = instant_devices()
+    stall_for = _reader_that_stalls_with_the_host(devs)
+    stall = when(in_sweep_after(3.0), lambda r: stall_for(0.3))
+    run = Run(tmp_path / "s", devs=devs, subscribers=(stall,))
+    assert stall.done and run.engine.outcome[0] == Outcome.DONE, run.engine.outcome
+    assert run.engine.ctx.control.streams.stalls >= 1
+
+
+def test_a_stream_that_really_stops_still_trips_at_its_limit(tmp_path):
+    devs = instant_devices()
+    gone = when(in_sweep_after(3.0), lambda r: setattr(devs.force, "silent", True))
+    run = Run(tmp_path / "s", devs=devs, subscribers=(gone,))
+    state, reason = run.engine.outcome
+    assert state == Outcome.FAULT and "no data from the force sensor" in reason
+    fault = next(r for r in run.of(R.StateChanged) if r.new == State.FAULT)
+    assert fault.t_s - gone.done[0].t_s <= SC.watchdog_s + 3 * SC.control_period_s
