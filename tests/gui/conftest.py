@@ -1,5 +1,8 @@
-"""GUI test set-up: no scan thread outlives its test (a leaked scan would load the next one)."""
+"""GUI test set-up: no scan thread outlives its test (a leaked scan would load the next one),
+and no Qt object outlives it either, to be destroyed later by whichever thread happens to run
+Python's garbage collector."""
 
+import gc
 import threading
 
 import pytest
@@ -12,3 +15,8 @@ def _no_scan_thread_left():
         if t.name == "scan":
             t.join(60)
             assert not t.is_alive(), "a scan thread was still running 60 s after its test"
+    # Collect the test's Qt wrappers here, in the GUI thread. Left in reference cycles, they
+    # were collected later by another thread (a device test's serial reader on the same
+    # pytest-xdist worker): ~QObject then waited for a Qt mutex held by the main thread while
+    # holding it, which waited for the GIL: a deadlock (seen with py-spy --native).
+    gc.collect()
