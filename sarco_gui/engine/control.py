@@ -9,6 +9,7 @@ watchdogs follow, then the context's ``check()`` honours pause, abort and emerge
 from __future__ import annotations
 
 import logging
+import threading
 from collections import deque
 from typing import TYPE_CHECKING
 
@@ -74,7 +75,9 @@ class Control:
         self.history: deque[tuple[float, float, float, float, float]] = deque(maxlen=200)
         self._soft_warned = False
         self.slow = 1.0  # sweep speed factor: 0.3 above the soft force limit
-        self.estop_lock = None  # the engine's: a retract re-enables the drives only under it
+        # the engine's e-stop sends its stop under this lock, and a retract re-enables the
+        # drives only under it: so never before the stop has reached them
+        self.estop_lock = threading.Lock()
         self.streams = StreamWatch(2 * ctx.cfg.scan.control_period_s)
 
     # --- every period -------------------------------------------------------------------------

@@ -63,12 +63,11 @@ class ScanEngine:
         self._critical_failure: str | None = None
         self._pause, self._resume = threading.Event(), threading.Event()
         self._abort, self._estop = threading.Event(), threading.Event()
-        self.estop_lock = threading.Lock()
         self._pause_reason = "paused by the operator"
         self._step: Step | None = None
         self._thread: threading.Thread | None = None
         self.ctx = StepContext(devices, config, self.emit, self.check, lambda: self.state)
-        self.ctx.control.estop_lock = self.estop_lock
+        self.estop_lock = self.ctx.control.estop_lock  # the e-stop and the retract share it
 
     @property
     def path(self):
@@ -147,11 +146,6 @@ class ScanEngine:
         if self._thread is not None:
             self._thread.join(timeout)
         return self.state in TERMINAL
-
-    @property
-    def pause_pending(self) -> bool:
-        """A pause has been asked for and not yet taken up by a step."""
-        return self._pause.is_set()
 
     # --- what steps call ------------------------------------------------------------------
     def _check_stops(self) -> None:

@@ -20,24 +20,23 @@ from sarco_gui.records import Command, State
 from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
 from sarco_gui.view.model import CLOUD_POINTS, display_points
 
-__all__ = ["DISPLAY_CLOUD_POINTS", "for_display", "scan_child"]
+__all__ = ["for_display", "scan_child"]
 
 # Records the display may skip when the window falls behind (the session has them all).
 DROPPABLE = (R.TelemetryRecord, R.FrameRecord, R.ProgressRecord)
 PAUSABLE = (State.APPROACH, State.SWEEP)  # the probe near or on the skin: the watchdog pauses
 BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
-DISPLAY_CLOUD_POINTS = CLOUD_POINTS  # the window shows at most this many points of each cloud
 SEND_PERIOD_S = 0.05
 
 
 def for_display(rec: R.Record) -> R.Record:
     """The record as the window needs it: a captured cloud (921 600 camera pixels, most of them
-    invalid) thinned to at most ``DISPLAY_CLOUD_POINTS`` valid points by the view model's own
+    invalid) thinned to at most ``CLOUD_POINTS`` valid points by the view model's own
     rule (so the window thins nothing again). The session writer always gets the full record."""
     if not isinstance(rec, R.CloudRecord):
         return rec
     return dataclasses.replace(rec, points_mm=display_points(rec.points_mm,
-                                                             DISPLAY_CLOUD_POINTS))
+                                                             CLOUD_POINTS))
 
 
 class _ToWindow:
