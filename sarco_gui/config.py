@@ -96,7 +96,12 @@ class ScanConfig:
     theta_step_deg: float = 0.5  # stepwise step; continuous mode: the planned path's spacing
     sweep_speed_deg_s: float = 1.25  # continuous mode: 71.5° in about 57 s
     control_period_s: float = 0.01
-    watchdog_s: float = 0.1  # no data from a device for this long → fault and retract
+    watchdog_s: float = 0.1  # the least silence of a serial stream that faults and retracts;
+    # each stream's own limit is 3 sample periods + serial_latency_s + serial_stall_s
+    serial_latency_s: float = 0.016  # bytes a USB-serial adapter holds back (FTDI's latency
+    # timer: 16 ms by default); data older than 3 samples + this: the axes wait in contact
+    serial_stall_s: float = 0.25  # the longest delivery stall of a sound serial line: USB-serial
+    # adapters 50–100 ms; Linux's tty receive work with both cores busy: up to 197 ms measured
     approach_standoff_mm: float = 6.0  # start the approach this far outside the fitted arc
     approach_speed_mm_s: float = 3.0
     contact_threshold_n: float = 0.4
@@ -118,6 +123,7 @@ class ScanConfig:
             raise ConfigError(f"scan.mode must be continuous or stepwise, got {self.mode!r}")
         _positive(self, "force_setpoint_n", "force_soft_limit_n", "force_hard_limit_n",
                   "theta_step_deg", "sweep_speed_deg_s", "control_period_s", "watchdog_s",
+                  "serial_latency_s", "serial_stall_s",
                   "window_timeout_s", "ultrasound_watchdog_s", "retract_r_mm")
         if len(set(self.force_calibration_tilts_deg)) < 2:
             raise ConfigError("scan.force_calibration_tilts_deg: at least two different tilts "

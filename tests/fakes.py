@@ -76,6 +76,7 @@ class InstantMotion:
 
     kind = DeviceKind.MOTION
     port = "memory"
+    stream_period_s = 0.01  # a status line per sleep of the control loop
     firmware = "instant fake"
 
     def __init__(self, clock: FakeClock, instant: bool = False) -> None:
@@ -91,7 +92,17 @@ class InstantMotion:
         self.specs = default_axes()
         self._ack_ms = -1.0
         self.commands: list[tuple[str, dict]] = []
+        self._trail: list[tuple[float, Status]] = []  # a status line at the end of each sleep
         clock.steppers.append(self._step)
+        clock.steppers.append(self._record)
+
+    def _record(self, t: float, dt: float) -> None:
+        if not self.silent:
+            self._trail.append((t, self.status))
+            del self._trail[:-400]
+
+    def trail(self, since: float) -> list[tuple[float, Status]]:
+        return [item for item in self._trail if item[0] >= since]
 
     def _step(self, t: float, dt: float) -> None:
         if not self.enabled:
@@ -219,6 +230,7 @@ class SpringForce:
 
     kind = DeviceKind.FORCE
     port = "memory"
+    stream_period_s = 0.01
 
     def __init__(self, clock: FakeClock, motion: InstantMotion, subject: Subject,
                  mass_kg: float = 0.35, bias_n=(0.2, -0.3, 0.1)) -> None:
@@ -227,6 +239,16 @@ class SpringForce:
         self.spike_n = 0.0  # added to the reading (a knock on the probe)
         self.silent = False  # the stream stopped
         self._last = 0.0  # when the last reading came
+        self._trail: list[tuple[float, Wrench]] = []
+        clock.steppers.append(self._record)
+
+    def _record(self, t: float, dt: float) -> None:
+        if not self.silent:
+            self._trail.append((t, self.latest))
+            del self._trail[:-400]
+
+    def trail(self, since: float) -> list[tuple[float, Wrench]]:
+        return [item for item in self._trail if item[0] >= since]
 
     def reading(self) -> np.ndarray:
         p = self.motion.pos

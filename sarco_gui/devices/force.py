@@ -12,6 +12,7 @@ air at several orientations. The radial force the controller holds is F_contact'
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 import threading
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sarco_gui.core.timesync import ClockMap
 from sarco_gui.devices.force_protocol import FrameParser, Wrench
 from sarco_gui.devices.transport import Transport
 from sarco_gui.errors import DeviceError
@@ -113,13 +115,19 @@ class ForceSensor:
         self.lost = 0
         self._latest: Wrench | None = None
         self._latest_at: float | None = None
-        self._recent: deque[tuple[float, Wrench]] = deque(maxlen=history)
+        self._recent: deque[tuple[float, Wrench]] = deque(maxlen=history)  # (host t taken, w)
+        self.clock_map = ClockMap()
+        self._count = 0  # samples the sensor has sent since the first one seen (seq unwrapped)
         self._subscribers: list[Callable[[Wrench], None]] = []
         self._lock = threading.Lock()
 
     @property
     def port(self) -> str:
         return self.transport.port
+
+    @property
+    def stream_period_s(self) -> float:
+        return 1.0 / self.rate_hz
 
     def open(self) -> None:
         self.transport.open(self._on_data)
@@ -140,10 +148,13 @@ class ForceSensor:
                 gap = (w.seq - prev.seq) % 256
                 if gap > 1:
                     self.lost += gap - 1
+                self._count += gap or 256
             t = self.now()
+            # taken at sample count / rate on the sensor's clock: a late backlog keeps its times
+            taken = self.clock_map.add(self._count / self.rate_hz, t)
             with self._lock:
                 self._latest, self._latest_at = w, t
-                self._recent.append((t, w))
+                self._recent.append((taken, w))
             self.frames += 1
             for cb in list(self._subscribers):
                 try:
@@ -160,6 +171,13 @@ class ForceSensor:
 
     def age_s(self) -> float:
         return float("inf") if self._latest_at is None else self.now() - self._latest_at
+
+    def trail(self, since: float) -> list[tuple[float, Wrench]]:
+        """The readings taken since host time ``since``: (host time taken, reading), oldest
+        first."""
+        with self._lock:
+            items = list(self._recent)
+        return items[bisect.bisect_left(items, since, key=lambda it: it[0]):]
 
     def mean_force(self, since_s: float) -> np.ndarray:
         """Mean raw force of the frames that arrived in the last ``since_s`` seconds."""

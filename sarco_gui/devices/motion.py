@@ -9,10 +9,14 @@ with the time it arrived so the engine's watchdog can tell when the stream has s
 
 from __future__ import annotations
 
+import bisect
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
+
+from sarco_gui.core.timesync import ClockMap
 
 from sarco_gui.devices.motion_protocol import AXES, LineFramer, Reply, Status, encode, parse_line
 from sarco_gui.devices.transport import Transport
@@ -49,7 +53,13 @@ class MotionController:
         Clock used to time-stamp status arrival (the simulated clock for the twin).
     reply_timeout_s : float
         Wall-clock wait for a reply before one retry and then :class:`DeviceError`. A reply
-        takes about a millisecond on a serial line, so a lost line is known within 0.2 s.
+        takes about a millisecond on an idle serial line, but a loaded host's tty layer can
+        hold received bytes back for 0.2 s (``docs/devices.md``), so a lost line is known
+        within 0.6 s.
+
+    Each status line is kept (:meth:`trail`) with the host time it was *taken*: its device
+    time (``t_ms``) mapped onto the host clock (:class:`~sarco_gui.core.timesync.ClockMap`),
+    so a backlog that a stalled host reads late still says where the axes were when.
     """
 
     kind = DeviceKind.MOTION
@@ -57,12 +67,15 @@ class MotionController:
 
     def __init__(self, transport: Transport, now: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 reply_timeout_s: float = 0.1) -> None:
+                 reply_timeout_s: float = 0.3, trail: int = 1024) -> None:
         self.transport = transport
         self.now = now
         self.sleep = sleep
         self.reply_timeout_s = reply_timeout_s
         self.stats = MotionStats()
+        self.stream_period_s = 1.0 / 200.0  # the controller's status rate (firmware default)
+        self.clock_map = ClockMap()
+        self._trail: deque[tuple[float, Status]] = deque(maxlen=trail)  # (host t taken, st)
         self.firmware = ""
         self._framer = LineFramer()
         self._seq = 0
@@ -124,7 +137,9 @@ class MotionController:
         if prev is not None and st.tick > prev.tick + 1:
             self.stats.lost += st.tick - prev.tick - 1
         self.stats.status_lines += 1
-        self._status, self._status_at = st, self.now()
+        t = self.now()
+        self._status, self._status_at = st, t
+        self._trail.append((self.clock_map.add(st.t_ms / 1000.0, t), st))
         for cb in list(self._subscribers):
             try:
                 cb(st)
@@ -138,6 +153,12 @@ class MotionController:
     def status(self) -> Status | None:
         """The latest status line (None before the first)."""
         return self._status
+
+    def trail(self, since: float) -> list[tuple[float, Status]]:
+        """The status lines taken since host time ``since``: (host time taken, status), oldest
+        first."""
+        items = list(self._trail)  # one C-level copy: safe against the reader's appends
+        return items[bisect.bisect_left(items, since, key=lambda it: it[0]):]
 
     def status_age_s(self) -> float:
         """Time since the latest status arrived, on the driver's clock (inf before the first)."""
@@ -242,6 +263,8 @@ class MotionController:
 
     def set_stream_rate(self, hz: float) -> None:
         self._request("STREAM", f"{hz:g}")
+        if hz > 0:
+            self.stream_period_s = 1.0 / hz
 
     def soft_limits(self) -> dict[str, tuple[float, float]]:
         out = {}

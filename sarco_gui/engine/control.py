@@ -22,9 +22,11 @@ from sarco_gui.records import DeviceKind, FaultKind, Outcome
 if TYPE_CHECKING:  # pragma: no cover
     from sarco_gui.engine.context import StepContext
 
-__all__ = ["Control", "StreamWatch"]
+__all__ = ["MISSED_SAMPLES", "Control", "StreamWatch"]
 
 log = logging.getLogger(__name__)
+
+MISSED_SAMPLES = 3  # a serial stream this many samples (+ its transport's latency) old is late
 
 
 class StreamWatch:
@@ -79,6 +81,26 @@ class Control:
         # drives only under it: so never before the stop has reached them
         self.estop_lock = threading.Lock()
         self.streams = StreamWatch(2 * ctx.cfg.scan.control_period_s)
+        self.holds = 0  # times the axes were held still because the data came late
+        self.held_s = 0.0  # and for how long in all
+        self.longest_hold_s = 0.0
+
+    # --- how late is too late -----------------------------------------------------------------
+    def late_after_s(self, kind: DeviceKind) -> float:
+        """A serial stream whose newest datum is older than this is late: a few of its sample
+        periods plus the transport's latency. The axes are held still until it is back."""
+        sc, dev = self.ctx.cfg.scan, self._device(kind)
+        return MISSED_SAMPLES * dev.stream_period_s + sc.serial_latency_s
+
+    def limit_s(self, kind: DeviceKind) -> float:
+        """A serial stream silent this long (while the host ran) faults: late, plus the longest
+        delivery stall a sound line has (``scan.serial_stall_s``), and never under
+        ``scan.watchdog_s``."""
+        sc = self.ctx.cfg.scan
+        return max(sc.watchdog_s, self.late_after_s(kind) + sc.serial_stall_s)
+
+    def _device(self, kind: DeviceKind):
+        return self.ctx.devs.motion if kind == DeviceKind.MOTION else self.ctx.devs.force
 
     # --- every period -------------------------------------------------------------------------
     def tick(self, checks: bool = True):
@@ -121,17 +143,17 @@ class Control:
         (:class:`StreamWatch`) → fault (and retract if in contact). The ultrasound is watched
         only near the skin (and at connection, when every stream must have started)."""
         ctx, sc = self.ctx, self.ctx.cfg.scan
-        if strict:  # at connection: give every stream a moment to start
-            ctx.devs.sleep(max(sc.watchdog_s, 0.2))
+        limits = {k: self.limit_s(k) for k in (DeviceKind.MOTION, DeviceKind.FORCE)}
+        if in_contact or strict:
+            limits[DeviceKind.ULTRASOUND] = max(sc.watchdog_s, sc.ultrasound_watchdog_s)
+        if strict:  # at connection: give every stream its limit's time to start
+            ctx.devs.sleep(max(max(limits.values()), 0.2) + sc.control_period_s)
         ages = {DeviceKind.MOTION: ctx.devs.motion.status_age_s(),
                 DeviceKind.FORCE: ctx.devs.force.age_s(),
                 DeviceKind.ULTRASOUND: ctx.devs.ultrasound.age_s()}
         silent = self.streams.observe(ctx.now(), ages)
         if strict:  # at connection every stream must have started: the plain age
             silent = ages
-        limits = {DeviceKind.MOTION: sc.watchdog_s, DeviceKind.FORCE: sc.watchdog_s}
-        if in_contact or strict:
-            limits[DeviceKind.ULTRASOUND] = max(sc.watchdog_s, sc.ultrasound_watchdog_s)
         for kind, limit in limits.items():
             age = silent[kind]
             if age > limit:
@@ -140,7 +162,7 @@ class Control:
                 name = "force sensor" if kind == DeviceKind.FORCE else kind.label
                 raise Stopped(Outcome.FAULT, FaultKind.WATCHDOG,
                               f"no data from the {name} for {min(age, 99):.2f} s "
-                              f"(limit {limit:g} s)", kind)
+                              f"(limit {limit:.2f} s)", kind)
 
     def emergency_retract(self) -> None:
         """r away from the skin at three times the force loop's top speed, now."""
@@ -150,11 +172,38 @@ class Control:
             log.error("immediate retract command failed: %s", exc)
 
     def period(self, in_contact: bool) -> None:
-        """One control period: wait, tick with checks, watch the streams, honour commands."""
+        """One control period: wait, tick with checks, watch the streams, honour commands.
+        On the skin, while the axes' status or the force comes late, the axes are held still
+        (the force loop does not act on an old force) until both are back, or the watchdog
+        trips."""
         self.ctx.devs.sleep(self.ctx.cfg.scan.control_period_s)
         self.tick()
         self.watch_streams(in_contact)
         self.ctx.check()
+        if in_contact and self._late():
+            self._hold()
+
+    def _late(self) -> bool:
+        d = self.ctx.devs
+        return (d.motion.status_age_s() > self.late_after_s(DeviceKind.MOTION)
+                or d.force.age_s() > self.late_after_s(DeviceKind.FORCE))
+
+    def _hold(self) -> None:
+        ctx = self.ctx
+        t0 = ctx.now()
+        self.holds += 1
+        ctx.devs.motion.velocity(theta=0.0, psi=0.0, r=0.0)
+        try:
+            while self._late():
+                ctx.devs.sleep(ctx.cfg.scan.control_period_s)
+                self.tick()
+                self.watch_streams(in_contact=True)
+                ctx.check()
+        finally:
+            held = ctx.now() - t0
+            self.held_s += held
+            self.longest_hold_s = max(self.longest_hold_s, held)
+            log.info("axes held %.3f s: the motion status or the force came late", held)
 
     def wait_motion(self, timeout_s: float, stage: str, fraction: float | None,
                     checks: bool = True) -> None:

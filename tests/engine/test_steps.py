@@ -480,11 +480,12 @@ def _reader_that_stalls_with_the_host(devs):
 
 
 def test_a_stalled_host_is_not_a_silent_device(tmp_path):
-    """A loaded PC stops the scan's process for 0.3 s mid-sweep: the streams' ages say 0.3 s,
-    but the devices were not silent while the host could look (the old watchdog faulted)."""
+    """A loaded PC stops the scan's process for 0.6 s mid-sweep, twice the force stream's
+    limit: the streams' ages say 0.6 s, but the devices were not silent while the host could
+    look (the old watchdog faulted)."""
     devs = instant_devices()
     stall_for = _reader_that_stalls_with_the_host(devs)
-    stall = when(in_sweep_after(3.0), lambda r: stall_for(0.3))
+    stall = when(in_sweep_after(3.0), lambda r: stall_for(0.6))
     run = Run(tmp_path / "s", devs=devs, subscribers=(stall,))
     assert stall.done and run.engine.outcome[0] == Outcome.DONE, run.engine.outcome
     assert run.engine.ctx.control.streams.stalls >= 1
@@ -497,4 +498,33 @@ def test_a_stream_that_really_stops_still_trips_at_its_limit(tmp_path):
     state, reason = run.engine.outcome
     assert state == Outcome.FAULT and "no data from the force sensor" in reason
     fault = next(r for r in run.of(R.StateChanged) if r.new == State.FAULT)
-    assert fault.t_s - gone.done[0].t_s <= SC.watchdog_s + 3 * SC.control_period_s
+    control = run.engine.ctx.control
+    limit = control.limit_s(DeviceKind.FORCE)  # 3 samples + USB latency + the longest stall
+    assert limit == pytest.approx(3 * devs.force.stream_period_s + SC.serial_latency_s
+                                  + SC.serial_stall_s)
+    assert f"(limit {limit:.2f} s)" in reason
+    assert limit - SC.control_period_s <= fault.t_s - gone.done[0].t_s <= limit + 3 * SC.control_period_s
+    # meanwhile the axes were held still: the force loop did not act on an old force
+    assert control.holds == 1
+    held = [c for c in devs.motion.commands if c == ("VEL", {"theta": 0.0, "psi": 0.0, "r": 0.0})]
+    assert held
+
+
+def test_late_data_on_the_skin_holds_the_axes_until_it_is_back(tmp_path):
+    """A force stream 0.15 s late mid-sweep (under the limit): the axes wait, nothing faults,
+    and the sweep goes on (before, the force loop kept driving r on the old force)."""
+    devs = instant_devices()
+
+    def drop(_r):
+        devs.force.silent = True
+        back_at = devs.motion.clock.now() + 0.15
+        devs.motion.clock.steppers.append(
+            lambda t, dt: setattr(devs.force, "silent", False) if t >= back_at else None)
+
+    late = when(in_sweep_after(3.0), drop)
+    run = Run(tmp_path / "s", devs=devs, subscribers=(late,))
+    assert late.done and run.engine.outcome[0] == Outcome.DONE, run.engine.outcome
+    control = run.engine.ctx.control
+    assert control.holds == 1
+    assert 0.15 - control.late_after_s(DeviceKind.FORCE) - SC.control_period_s \
+        <= control.longest_hold_s <= 0.15 + 2 * SC.control_period_s

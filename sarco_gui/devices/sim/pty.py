@@ -18,6 +18,7 @@ import termios
 import threading
 import time
 import tty
+from collections import deque
 
 from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.endpoint import FirmwareEndpoint
@@ -32,7 +33,9 @@ class PtyServer:
     In lockstep mode (``clock.lockstep``) the clock waits after each ``sleep`` until the host
     has read what the twin wrote: first until the pty is drained (:meth:`wait_drained`), and
     once :meth:`host_transport` has made the host's transport, until that transport has handed
-    every byte to its driver (:meth:`SerialTransport.wait_received`).
+    every byte to its driver (:meth:`SerialTransport.wait_received`). In the real-time modes
+    the clock asks :meth:`host_lag_s` instead: how long ago the oldest byte the host's driver
+    has not yet handled was written (the clock then runs no faster than real time).
     """
 
     kind = "pty"
@@ -47,6 +50,10 @@ class PtyServer:
         self._wlock = threading.Lock()
         self._running = True
         self._sync = self.wait_drained
+        self._host: SerialTransport | None = None
+        self._written = 0  # bytes the pty took towards the host
+        self._base = 0  # of those, the ones written before the host's transport opened
+        self._marks: deque[tuple[int, float]] = deque(maxlen=20_000)  # (written, sim t)
         endpoint.attach(self, self._write)
         clock.register_sync(self._sync)
         self._thread = threading.Thread(target=self._serve, name=f"{endpoint.name}-pty",
@@ -62,7 +69,22 @@ class PtyServer:
             self.clock.unregister(self._sync)
             self._sync = lambda: tr.wait_received(lambda: fw.bytes_out)
             self.clock.register_sync(self._sync)
+        else:
+            self._base = self._written - self.pending_out()  # what is left is the host's
+            self._host = tr
+            self.clock.register_lag(self.host_lag_s)
         return tr
+
+    def host_lag_s(self) -> float:
+        """Simulated seconds since the oldest byte the host's driver has not handled yet was
+        written (0 when it has handled everything, or has no open transport)."""
+        tr = self._host
+        if tr is None or not tr.connected:
+            return 0.0
+        done, marks = self._base + tr.bytes_in, self._marks
+        while marks and marks[0][0] <= done:
+            marks.popleft()
+        return self.clock.now() - marks[0][1] if marks else 0.0
 
     def pending_out(self) -> int:
         """Bytes written to the host that it has not read yet."""
@@ -92,13 +114,16 @@ class PtyServer:
             return 0
         with self._wlock:
             try:
-                return os.write(self._master, data)
+                n = os.write(self._master, data)
             except BlockingIOError:
                 return 0
             except OSError as exc:
                 if exc.errno not in (errno.EIO, errno.EBADF):
                     raise
                 return 0
+            self._written += n
+            self._marks.append((self._written, self.clock.now()))
+            return n
 
     def _serve(self) -> None:
         while self._running:
@@ -118,6 +143,7 @@ class PtyServer:
 
     def close(self) -> None:
         self.clock.unregister(self._sync)
+        self.clock.unregister_lag(self.host_lag_s)
         self._running = False
         self._thread.join(timeout=1)
         for fd in (self._master, self._slave):

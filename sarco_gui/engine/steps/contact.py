@@ -8,18 +8,16 @@ re-approaches at the θ the sweep last recorded, and the sweep carries on from t
 
 from __future__ import annotations
 
-import numpy as np
-
 from sarco_gui import records as R
 from sarco_gui.engine.context import StepContext
 from sarco_gui.engine.steps import Step
+from sarco_gui.engine.tagging import WAIT_S, FrameTagger
 from sarco_gui.engine.stops import PauseRequested, Stopped
 from sarco_gui.records import FaultKind, Outcome, State
 
 __all__ = ["Approach", "Sweep", "settle"]
 
 SETTLE_TIMEOUT_S = 10.0  # at contact (the stepwise sweep allows 3 s per point)
-FRAME_MATCH_S = 0.02  # a frame further than 2 control periods + this from any pose is dropped
 
 
 def check_depth(ctx: StepContext, r_min_mm: float, when: str = "") -> None:
@@ -87,13 +85,21 @@ class Sweep(Step):
 
     def __init__(self) -> None:
         self.frame_index = 0  # frames recorded so far, over every resumption
+        self.tagger = FrameTagger()
 
     def run(self, ctx: StepContext) -> str:
-        ctx.devs.ultrasound.frames()  # frames from before the sweep are not the scan's
+        if self.tagger.pending:  # taken before a pause: placed now that their poses are in
+            self._frames(ctx, final=True, fetch=False)
+        self.tagger.discard(ctx)  # frames from before the sweep (or the re-approach): not ours
         if ctx.cfg.scan.mode == "stepwise":
             self._stepwise(ctx)
         else:
             self._continuous(ctx)
+        for _ in range(int(WAIT_S / ctx.cfg.scan.control_period_s)):
+            if not self.tagger.waiting(ctx):  # the last frames' status lines still on the way
+                break
+            ctx.control.period(in_contact=True)
+        self._frames(ctx, final=True)
         return "sweep complete"
 
     # --- pauses of the sweep's own ---------------------------------------------------------
@@ -134,7 +140,6 @@ class Sweep(Step):
             self._pause_if_moved(ctx)
         m.velocity(theta=0.0, psi=0.0, r=0.0)
         m.stop()
-        self._frames(ctx)
 
     def _stepwise(self, ctx: StepContext) -> None:
         """The paper's sequence: step θ by 0.5°, set ψ normal, then settle the force on r."""
@@ -158,20 +163,9 @@ class Sweep(Step):
             self._pause_if_moved(ctx)
         m.velocity(r=0.0)
 
-    def _frames(self, ctx: StepContext) -> None:
-        """Record every ultrasound frame with the pose and force nearest its timestamp."""
-        hist = list(ctx.control.history)
-        if not hist:
-            return
-        times = np.array([h[0] for h in hist])
-        limit = 2 * ctx.cfg.scan.control_period_s + FRAME_MATCH_S
-        for f in ctx.devs.ultrasound.frames():
-            k = int(np.argmin(np.abs(times - f.timestamp_s)))
-            if abs(times[k] - f.timestamp_s) > limit:
-                ctx.warn(f"frame at t = {f.timestamp_s:.2f} s has no pose within "
-                         f"{limit * 1000:.0f} ms: not recorded")
-                continue
-            _, th, psi, r, force = hist[k]
+    def _frames(self, ctx: StepContext, final: bool = False, fetch: bool = True) -> None:
+        """Record every ultrasound frame with the pose and force at its timestamp."""
+        for f, th, psi, r, force in self.tagger.tag(ctx, final, fetch):
             self.frame_index += 1
             ctx.emit(R.FrameRecord(f.timestamp_s, self.frame_index, th, psi, r, force, f.image,
                                    f.spacing_mm, f.truth))
