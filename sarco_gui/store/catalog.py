@@ -21,14 +21,25 @@ import numpy as np
 
 from sarco_gui.errors import InputFileError, SessionFormatError
 from sarco_gui.store.ply import read_ply
-from sarco_gui.store.session import FRAME_COLUMNS, TELEMETRY_COLUMNS
+from sarco_gui.store.session import FRAME_COLUMNS, TELEMETRY_COLUMNS, is_recording
 
-__all__ = ["SessionData", "SessionInfo", "is_session_folder", "list_sessions", "open_session"]
+__all__ = ["SessionData", "SessionInfo", "is_session_folder", "list_sessions", "live_state",
+           "open_session"]
 
 _FINAL_STATES = ("done", "aborted", "fault", "emergency-stop")
 _TELEMETRY_FLOATS = [c for c in TELEMETRY_COLUMNS if c != "state"]
 _FRAME_FLOATS = ["t_s", "theta_deg", "psi_deg", "r_mm", "force_n"]
 INTERRUPTED_REASON = "the run ended without closing the session (killed or crashed)"
+RECORDING_REASON = "a scan is recording this session now"
+
+
+def live_state(folder: Path, state: str) -> str:
+    """What a session's ``session.json`` state means now: ``running`` is ``recording`` while a
+    writer holds the session's lock (:func:`~sarco_gui.store.session.is_recording`), and
+    ``interrupted`` once no process does (the run was killed or crashed); other states stay."""
+    if state != "running":
+        return state
+    return "recording" if is_recording(folder) else "interrupted"
 
 
 def is_session_folder(folder: Path) -> bool:
@@ -46,7 +57,7 @@ class SessionInfo:
     started_at: str  # ISO 8601 wall clock, or "" when unknown
     subject: str
     operator: str
-    state: str  # done, aborted, fault, emergency-stop, interrupted or unreadable
+    state: str  # done, aborted, fault, emergency-stop, recording, interrupted or unreadable
     reason: str
     n_frames: int
     phantom: str | None  # the simulated phantom's name; None for a real subject
@@ -116,7 +127,8 @@ def _info(folder: Path) -> SessionInfo | None:
     state = str(meta.get("state", ""))
     reason = str(meta.get("reason", "") or "")
     if state == "running":
-        state, reason = "interrupted", reason or INTERRUPTED_REASON
+        state = live_state(folder, state)
+        reason = reason or (RECORDING_REASON if state == "recording" else INTERRUPTED_REASON)
     elif state not in _FINAL_STATES:
         problem = f"{meta_path}: unknown state {state!r}"
         state = "unreadable"
@@ -430,7 +442,9 @@ def open_session(folder: str | Path) -> SessionData:
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         problems.append(f"session.json is damaged ({str(exc).splitlines()[0]})")
     if meta.get("state") == "running":
-        problems.append("the run ended without closing the session")
+        problems.append("a scan is still recording this session: this is what it has written "
+                        "so far" if is_recording(d) else
+                        "the run ended without closing the session")
     telemetry = _read_telemetry(d / "telemetry.csv", problems)
     frames = _read_frames(d / "frames.csv", problems)
     missing = [f for f in frames["file"] if not (d / f).is_file()]

@@ -6,6 +6,10 @@ its ground truth beside it) the moment it arrives, and rewrites ``session.json``
 (temporary file + rename) whenever it changes, so killing the process loses at most the last
 second and never leaves a half-written file behind.
 
+While it is open the writer holds an exclusive ``flock`` on ``.writer.lock`` in the folder
+(:func:`is_recording`): a reader tells a session being recorded now from one whose run was
+killed (the kernel releases the lock of a dead process, whatever its PID becomes).
+
 The engine subscribes it as *critical*: a write that fails (disk full, folder removed, no
 permission) raises :class:`SessionWriteError` naming the file and the OS error, and the scan
 faults and retracts. The writer then takes no more records but the closing one, for which it
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import json
 import logging
 import os
@@ -30,11 +35,18 @@ from sarco_gui import records as R
 from sarco_gui.core.pointcloud import Capture
 from sarco_gui.errors import SarcoError
 
-__all__ = ["SCHEMA_VERSION", "SessionWriteError", "SessionWriter", "new_session_dir"]
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no lock, a running session reads as
+    fcntl = None  # interrupted
+
+__all__ = ["LOCK_NAME", "SCHEMA_VERSION", "SessionWriteError", "SessionWriter", "is_recording",
+           "new_session_dir"]
 
 log = logging.getLogger(__name__)
 RESERVE_NAME = ".space-reserve"
 RESERVE_BYTES = 1 << 20  # enough for the closing session.json and the CSVs' last buffers
+LOCK_NAME = ".writer.lock"  # flock-ed by the writer while it is open (is_recording)
 
 
 class SessionWriteError(SarcoError):
@@ -54,6 +66,46 @@ def new_session_dir(root: Path, subject: str) -> Path:
     d = Path(root) / f"{stamp}_{safe}_{uuid.uuid4().hex[:6]}"
     d.mkdir(parents=True, exist_ok=False)
     return d
+
+
+def _hold_lock(folder: Path):
+    """Open ``folder/.writer.lock`` and take an exclusive flock on it; the open file (keep it
+    open: closing it, or the process dying, releases the lock). None where flock is missing."""
+    if fcntl is None:
+        return None
+    f = open(folder / LOCK_NAME, "a+b")  # noqa: SIM115 - held for the writer's lifetime
+    try:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OSError(errno.EBUSY, "another session writer has this folder open") from None
+        f.truncate(0)
+        f.write(f"{os.getpid()}\n".encode())  # for a person looking; the lock is what counts
+        f.flush()
+    except OSError:
+        f.close()
+        raise
+    return f
+
+
+def is_recording(folder: Path) -> bool:
+    """True while a :class:`SessionWriter` (of any process) has ``folder`` open: its lock file
+    is flock-ed. A writer that closed removed the file; one whose process was killed or crashed
+    left it unlocked (the kernel releases a dead process's locks, so PID reuse cannot fool it).
+    """
+    if fcntl is None:
+        return False
+    try:
+        f = open(Path(folder) / LOCK_NAME, "rb")  # noqa: SIM115
+    except OSError:
+        return False
+    with f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError as exc:
+            return exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES)
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+        return False
 
 
 def _atomic_json(path: Path, data: dict) -> None:
@@ -83,6 +135,8 @@ class SessionWriter:
         self.folder = Path(folder)
         (self.folder / "frames").mkdir(parents=True, exist_ok=True)
         self._reserve = self.folder / RESERVE_NAME
+        with self._writing(self.folder / LOCK_NAME):
+            self._lock = _hold_lock(self.folder)
         with self._writing(self._reserve):
             self._reserve.write_bytes(b"\0" * RESERVE_BYTES)
         self.error: str | None = None  # the first failed write; no record is taken after it
@@ -260,3 +314,15 @@ class SessionWriter:
                 self.error = self.error or str(exc)
                 log.error("session writer, closing: %s", exc)
         self._reserve.unlink(missing_ok=True)
+        self._release_lock()
+
+    def _release_lock(self) -> None:
+        """Closed: remove the lock file, then let the lock go (in that order, so a reader never
+        finds it unlocked while this writer is still open)."""
+        if self._lock is None:
+            return
+        with contextlib.suppress(OSError):
+            (self.folder / LOCK_NAME).unlink()
+        with contextlib.suppress(OSError):
+            self._lock.close()
+        self._lock = None

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from sarco_gui.records import State
-from sarco_gui.store.catalog import open_session
+from sarco_gui.store.catalog import live_state, open_session
 
 __all__ = ["format_summary", "summarize"]
 
@@ -33,9 +33,7 @@ def summarize(folder: str | Path) -> dict:
     """
     s = open_session(folder)
     meta, tele, frames = s.meta, s.telemetry, s.frames
-    state = str(meta.get("state", "unknown"))
-    if state == "running":
-        state = "interrupted"
+    state = live_state(s.folder, str(meta.get("state", "unknown")))
     force = tele["force_n"][tele["state"] == State.SWEEP]
     force = force[np.isfinite(force)]  # a missing column reads as NaN: JSON has no NaN
     t, theta = tele["t_s"][np.isfinite(tele["t_s"])], frames["theta_deg"]

@@ -29,8 +29,9 @@ __all__ = ["SessionBrowser"]
 COLUMNS = ("date", "subject", "operator", "state", "frames", "phantom", "folder")
 STATE_COLOURS = {Outcome.DONE: "#2e7d32", Outcome.ABORTED: "#ef6c00", Outcome.FAULT: "#c62828",
                  Outcome.EMERGENCY_STOP: "#c62828",
-                 # the catalog's own words for a session that did not close, or cannot be read
-                 "interrupted": "#6a1b9a", "unreadable": "#757575"}
+                 # the catalog's own words for a session being recorded now, one that did not
+                 # close, or one that cannot be read
+                 "recording": "#1565c0", "interrupted": "#6a1b9a", "unreadable": "#757575"}
 
 
 class SessionBrowser(QMainWindow):
