@@ -163,27 +163,18 @@ class _UsageError(SarcoError):
 
 
 def cmd_devices(args: argparse.Namespace) -> int:
-    from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
+    from sarco_gui.support import check_devices  # noqa: PLC0415
 
     cfg, speed = _config_and_devices(args)
-    devs = open_devices(cfg.devices, speed=speed, phantom=args.phantom, hand_eye=cfg.hand_eye,
-                        tolerate_failures=True)
-    try:
-        rows = [("device", "driver", "transport / port", "state")]
-        rows += [(s.device, s.driver, s.transport, s.state) for s in devs.statuses]
-        if devs.world is not None:
-            info = devs.world.info
-            rows.append(("phantom", "simulated", f"speed {info.speed}, {info.link} link",
-                         info.phantom))
-        widths = [max(len(r[i]) for r in rows) for i in range(4)]
-        for k, r in enumerate(rows):
-            print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
-            if k == 0:
-                print("  ".join("-" * w for w in widths))
-        bad = [s for s in devs.statuses if not s.ok]
-    finally:
-        devs.close()
-    return 1 if bad else 0
+    checked = check_devices(cfg, speed=speed, phantom=args.phantom)
+    rows = [("device", "driver", "transport / port", "state")]
+    rows += [(r.device, r.driver, r.transport, r.state) for r in checked]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for k, r in enumerate(rows):
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        if k == 0:
+            print("  ".join("-" * w for w in widths))
+    return 0 if all(r.ok for r in checked) else 1
 
 
 def _progress_printer(enabled: bool):
@@ -386,26 +377,18 @@ def format_fit_table(path: Path, out: dict) -> str:
 
 
 def _log_file() -> Path:
-    import platformdirs  # noqa: PLC0415
+    from sarco_gui.support import log_file  # noqa: PLC0415
 
-    d = Path(platformdirs.user_log_dir("sarco_gui", appauthor=False))
-    d.mkdir(parents=True, exist_ok=True)
-    return d / "sarco.log"
+    return log_file()
 
 
 def _log_to_file() -> None:
-    """Warnings and tracebacks go to the log file, never to the user's terminal (the command's
-    own output says what happened); the CLI's error line points at the file when it helps."""
-    root = logging.getLogger()
-    if root.handlers:  # configured by the caller (a test, an embedding program)
-        return
-    try:
-        handler: logging.Handler = logging.FileHandler(_log_file(), encoding="utf-8")
-        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    except OSError:
-        handler = logging.NullHandler()
-    root.addHandler(handler)
-    root.setLevel(logging.INFO)
+    """Warnings and tracebacks go to the log file (shared with the GUI, rotated), never to the
+    user's terminal (the command's own output says what happened); the CLI's error line points
+    at the file when it helps. Left alone when the caller configured logging (a test)."""
+    from sarco_gui.support import log_to_file  # noqa: PLC0415
+
+    log_to_file()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -425,6 +408,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback to users
         try:
             path = _log_file()
+            path.parent.mkdir(parents=True, exist_ok=True)
             logging.basicConfig(filename=path, level=logging.INFO)  # if no handler yet
             log.exception("unexpected error in %s", argv if argv is not None else sys.argv)
             hint = f" (details in {path})"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import logging
 import multiprocessing
 import sys
 from pathlib import Path
@@ -16,6 +17,7 @@ from sarco_gui.config import Config, load_config
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
 from sarco_gui.settings import default_settings_path, load_settings
+from sarco_gui.support import log_to_file
 from sarco_gui.vocabulary import Outcome
 
 SETTLE_MS = 500  # from the end of a scan to its screenshot: three redraw ticks and a GL frame
@@ -29,9 +31,25 @@ def freeze_startup_objects() -> None:
     gc.freeze()
 
 
+def log_uncaught_exceptions() -> None:
+    """A Python exception that reaches Qt's event loop goes to the log file with its traceback
+    (Qt only prints it to a terminal nobody reads), then to the previous hook."""
+    previous = sys.excepthook
+
+    def hook(kind, value, tb) -> None:
+        logging.getLogger("sarco_gui").critical("uncaught exception", exc_info=(kind, value, tb))
+        previous(kind, value, tb)
+
+    sys.excepthook = hook
+
+
 def main(argv: list[str] | None = None) -> int:
     multiprocessing.freeze_support()  # the scan runs in a child process (also when frozen)
     opts = parse_gui_args(sys.argv[1:] if argv is None else argv)
+    log_to_file()  # the rotating log file shared with the CLI (Help ▸ Log viewer)
+    log_uncaught_exceptions()
+    logging.getLogger("sarco_gui").info("sarco-gui started: %s", " ".join(
+        sys.argv[1:] if argv is None else argv) or "(no options)")
     if QApplication.instance() is None:  # several 3D views need shared GL contexts
         QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
     app = QApplication.instance() or QApplication(sys.argv[:1])
@@ -44,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         settings = load_settings(opts.settings or default_settings_path())
         config = load_config(opts.config, base=settings.apply(Config()))
     except SarcoError as exc:
+        logging.getLogger("sarco_gui").error("configuration: %s", exc)
         print(f"sarco-gui: error: {exc}", file=sys.stderr)
         if not opts.quit_when_done and app.platformName() != "offscreen":  # someone to read it
             QMessageBox.critical(None, "sarco_gui: configuration", str(exc))

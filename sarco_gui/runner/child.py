@@ -3,13 +3,15 @@
 Records go to the window in batches from a sender thread, so the control loop never waits on
 the pipe; commands come back on the same pipe. If the window goes away (the pipe closes) the
 scan is aborted, which retracts the probe and closes the session. A window that stops sending
-its heartbeat while the probe is near the skin makes the scan pause (lift off).
+its heartbeat while the probe is near the skin makes the scan pause (lift off). The child's
+log records (INFO and above) go to the window's process the same way, into its log file.
 """
 
 from __future__ import annotations
 
 import collections
 import dataclasses
+import logging
 import os
 import threading
 import time
@@ -17,16 +19,24 @@ from pathlib import Path
 
 from sarco_gui import records as R
 from sarco_gui.records import Command, State
-from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
+from sarco_gui.runner.messages import (
+    CommandMessage,
+    Ended,
+    Failed,
+    LogRecords,
+    OpenFailed,
+    Records,
+)
 from sarco_gui.view.model import CLOUD_POINTS, display_points
 
-__all__ = ["for_display", "scan_child"]
+__all__ = ["FORWARDED", "for_display", "scan_child"]
 
 # Records the display may skip when the window falls behind (the session has them all).
 DROPPABLE = (R.TelemetryRecord, R.FrameRecord, R.ProgressRecord)
 PAUSABLE = (State.APPROACH, State.SWEEP)  # the probe near or on the skin: the watchdog pauses
 BACKLOG = 20_000  # records waiting for the window before the droppable ones are skipped
 SEND_PERIOD_S = 0.05
+FORWARDED = "sarco_forwarded"  # set on a log record sent to the window's process
 
 
 def for_display(rec: R.Record) -> R.Record:
@@ -48,6 +58,7 @@ class _ToWindow:
         self.wake = threading.Event()
         self.done = threading.Event()
         self.dropped = 0
+        self.logs: collections.deque = collections.deque(maxlen=10_000)
         self.thread = threading.Thread(target=self._send_loop, name="scan-sender", daemon=True)
 
     def __call__(self, rec: R.Record) -> None:
@@ -64,19 +75,69 @@ class _ToWindow:
             batch = []
             while self.out:
                 batch.append(self.out.popleft())
-            if batch:
-                try:
+            try:
+                if batch:
                     self.conn.send(Records(batch))
-                except OSError:  # the window is gone; the command thread aborts the scan
-                    return
-            if self.done.is_set() and not self.out:
+                self.send_logs()
+            except OSError:  # the window is gone; the command thread aborts the scan
                 return
+            if self.done.is_set() and not self.out and not self.logs:
+                return
+
+    def send_logs(self) -> None:
+        """The log records waiting (from the sender thread, or before it runs)."""
+        logs = []
+        while self.logs:
+            logs.append(self.logs.popleft())
+        if logs:
+            self.conn.send(LogRecords(logs))
 
     def finish(self) -> None:
         self.done.set()
         self.wake.set()
         if self.thread.is_alive():
             self.thread.join(10)
+
+
+class _LogToWindow(logging.Handler):
+    """The scan process's log records, into the window's log file: formatted here (arguments
+    and tracebacks become text, so they pickle) and queued for the sender thread."""
+
+    def __init__(self, window: _ToWindow) -> None:
+        super().__init__(logging.INFO)
+        self.window = window
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if getattr(record, FORWARDED, False):  # came from this pipe (a scan run in process)
+            return
+        try:
+            msg = record.getMessage()
+            if record.exc_info:
+                msg += "\n" + logging.Formatter().formatException(record.exc_info)
+            elif record.exc_text:
+                msg += "\n" + record.exc_text
+            if record.stack_info:
+                msg += "\n" + record.stack_info
+            copy = logging.makeLogRecord({**record.__dict__, "msg": msg, "args": None,
+                                          "exc_info": None, "exc_text": None,
+                                          "stack_info": None, FORWARDED: True})
+            self.window.logs.append(copy)
+            self.window.wake.set()
+        except Exception:  # noqa: BLE001 - logging must never break the scan
+            self.handleError(record)
+
+
+def _forward_logs(window: _ToWindow) -> logging.Handler | None:
+    """In a spawned scan process (no logging configured): the root logger's INFO records go to
+    the window. Where logging is configured already (the scan run in process, by a test), the
+    records are left to it."""
+    root = logging.getLogger()
+    if root.handlers:
+        return None
+    handler = _LogToWindow(window)
+    root.addHandler(handler)
+    root.setLevel(logging.INFO)
+    return handler
 
 
 def _listen(conn, engine, heard: list) -> None:
@@ -121,15 +182,26 @@ def scan_child(conn, config, folder: Path, speed, subject: str, operator: str,
 
     if speed is None:  # "as fast as the machine allows": but never at the window's expense
         os.nice(10)
+    window = _ToWindow(conn)
+    forwarding = _forward_logs(window)
+    log = logging.getLogger("sarco_gui.runner")
+    log.info("scan process %d: session %s, subject %s", os.getpid(), folder, subject)
     try:
         devs = open_devices(config.devices, speed=speed, phantom=phantom,
                             hand_eye=config.hand_eye)
     except SarcoError as exc:
+        log.error("the devices did not open: %s", exc)
         folder.rmdir()  # nothing was recorded
-        conn.send(OpenFailed(str(exc), getattr(exc, "device", None)))
+        _stop_forwarding(forwarding)
+        try:
+            window.send_logs()  # the sender thread never ran: send them here
+            conn.send(OpenFailed(str(exc), getattr(exc, "device", None)))
+        except OSError:
+            pass
         conn.close()
         return
-    window = _ToWindow(conn)
+    for st in devs.statuses:
+        log.info("opened %s: %s, %s: %s", st.device, st.driver, st.transport, st.state)
     try:
         writer = SessionWriter(folder, hand_eye=config.hand_eye)
         engine = ScanEngine(devs, config, subject=subject, operator=operator)
@@ -154,8 +226,17 @@ def scan_child(conn, config, folder: Path, speed, subject: str, operator: str,
         raise
     finally:
         devs.close()
+        log.info("scan process %d: done", os.getpid())
+        _stop_forwarding(forwarding)
         window.finish()
         try:
+            if not window.thread.is_alive():  # it never ran, or sent all it had
+                window.send_logs()
             conn.send(Ended(window.dropped))
         except OSError:
             pass
+
+
+def _stop_forwarding(handler: logging.Handler | None) -> None:
+    if handler is not None:
+        logging.getLogger().removeHandler(handler)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import multiprocessing as mp
 import threading
 from pathlib import Path
@@ -9,9 +10,18 @@ from pathlib import Path
 from sarco_gui import records as R
 from sarco_gui.records import Command, FaultKind, Outcome, State
 from sarco_gui.runner.child import scan_child
-from sarco_gui.runner.messages import CommandMessage, Ended, Failed, OpenFailed, Records
+from sarco_gui.runner.messages import (
+    CommandMessage,
+    Ended,
+    Failed,
+    LogRecords,
+    OpenFailed,
+    Records,
+)
 
 __all__ = ["ScanLauncher"]
+
+log = logging.getLogger(__name__)
 
 
 class ScanLauncher:
@@ -51,6 +61,7 @@ class ScanLauncher:
                                        self.subject, self.operator, self.phantom))
         self._proc.start()
         child.close()
+        log.info("scan process %s started: session %s", self._proc.pid, self.folder)
         self._thread.start()
 
     def _deliver(self, rec: R.Record) -> None:
@@ -71,6 +82,9 @@ class ScanLauncher:
                     for rec in msg.batch:
                         closed = closed or isinstance(rec, R.SessionClosed)
                         self._deliver(rec)
+                elif isinstance(msg, LogRecords):  # into this process's log (file)
+                    for rec in msg.batch:
+                        logging.getLogger(rec.name).handle(rec)
                 elif isinstance(msg, OpenFailed):  # nothing recorded: the devices did not open
                     self.error, self.error_device = msg.message, msg.device
                     self.folder = None
@@ -90,6 +104,9 @@ class ScanLauncher:
                     "check the probe before moving the subject" if opened else
                     "nothing was recorded", self.error_device))
                 self._deliver(R.SessionClosed(0.0, Outcome.FAULT, why))
+            log.log(logging.INFO if closed else logging.ERROR, "scan process %s ended (exit "
+                    "code %s)%s", self._proc.pid, self._proc.exitcode,
+                    "" if closed else f": {self.error or 'without closing the session'}")
 
     def running(self) -> bool:
         return self._thread.is_alive()

@@ -2,17 +2,20 @@
 
 Child → window: :class:`Records` (a batch of display records), :class:`OpenFailed` (the devices
 did not open: nothing was recorded), :class:`Failed` (the scan could not start or its files
-not close), :class:`Ended` (the child's last message). Window → child: :class:`CommandMessage`.
+not close), :class:`LogRecords` (the child's log records, for the window's log file),
+:class:`Ended` (the child's last message). Window → child: :class:`CommandMessage`.
 All are frozen dataclasses (they pickle across the pipe); anything else is a protocol error.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 from sarco_gui.records import Command, Record
 
-__all__ = ["CommandMessage", "Ended", "Failed", "OpenFailed", "Records", "ToWindow"]
+__all__ = ["CommandMessage", "Ended", "Failed", "LogRecords", "OpenFailed", "Records",
+           "ToWindow"]
 
 
 @dataclass(frozen=True)
@@ -37,8 +40,13 @@ class Ended:
 
 
 @dataclass(frozen=True)
+class LogRecords:
+    batch: list[logging.LogRecord]  # formatted already: no arguments, no live exception
+
+
+@dataclass(frozen=True)
 class CommandMessage:
     command: Command
 
 
-ToWindow = Records | OpenFailed | Failed | Ended
+ToWindow = Records | OpenFailed | Failed | LogRecords | Ended

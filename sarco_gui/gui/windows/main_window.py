@@ -37,6 +37,7 @@ from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, Ult
 from sarco_gui.gui.views.cloud3d import CloudView3D
 from sarco_gui.gui.widgets.device_lights import DeviceLights
 from sarco_gui.gui.widgets.status import StatusPanel, SummaryBox, set_text
+from sarco_gui.gui.windows.support_menus import SupportMenus
 from sarco_gui.runner import ScanLauncher
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
 from sarco_gui.view import ScanView, Topic, Versions
@@ -194,6 +195,7 @@ class MainWindow(QMainWindow):
         m.addAction("&Settings …", QKeySequence("Ctrl+,"), self.open_settings)
         m.addSeparator()
         m.addAction("&Quit", QKeySequence.StandardKey.Quit, self.close)
+        self.support_menus = SupportMenus(self)  # Tools and Help: for the hospital engineer
 
     def open_settings(self) -> SettingsDialog | None:
         """The settings dialog (only between scans: a running scan keeps its settings)."""
