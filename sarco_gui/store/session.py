@@ -79,6 +79,12 @@ def _hold_lock(folder: Path):
             fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise OSError(errno.EBUSY, "another session writer has this folder open") from None
+        except OSError as exc:  # a file system without flock (some network mounts): record
+            log.warning("session writer: no lock on %s (%s): while it runs the session "
+                        "reads as interrupted", folder / LOCK_NAME, exc.strerror or exc)
+            f.close()
+            (folder / LOCK_NAME).unlink(missing_ok=True)
+            return None
         f.truncate(0)
         f.write(f"{os.getpid()}\n".encode())  # for a person looking; the lock is what counts
         f.flush()

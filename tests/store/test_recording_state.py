@@ -81,3 +81,21 @@ def test_two_writers_cannot_share_a_session_folder(tmp_path):
             SessionWriter(folder)
     finally:
         w.close()
+
+
+def test_a_file_system_without_flock_still_records(tmp_path, monkeypatch):
+    """Some network mounts refuse flock: the scan records all the same (no lock, so while it
+    runs the session reads as interrupted, as before there was a lock)."""
+    import errno
+
+    def no_locks(fd, op):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(S.fcntl, "flock", no_locks)
+    folder = tmp_path / "20261215-040300_s4_abc123"
+    w = SessionWriter(folder)
+    _start(w)
+    assert not (folder / S.LOCK_NAME).exists()
+    assert list_sessions(tmp_path)[0].state == "interrupted"
+    w(R.SessionClosed(1.0, "done", "scan complete"))
+    assert list_sessions(tmp_path)[0].state == "done"
