@@ -17,7 +17,6 @@ from collections import deque
 from collections.abc import Callable
 
 from sarco_gui.core.timesync import ClockMap
-
 from sarco_gui.devices.motion_protocol import AXES, LineFramer, Reply, Status, encode, parse_line
 from sarco_gui.devices.transport import Transport
 from sarco_gui.errors import DeviceError, ProtocolError

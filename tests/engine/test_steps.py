@@ -503,7 +503,8 @@ def test_a_stream_that_really_stops_still_trips_at_its_limit(tmp_path):
     assert limit == pytest.approx(3 * devs.force.stream_period_s + SC.serial_latency_s
                                   + SC.serial_stall_s)
     assert f"(limit {limit:.2f} s)" in reason
-    assert limit - SC.control_period_s <= fault.t_s - gone.done[0].t_s <= limit + 3 * SC.control_period_s
+    took = fault.t_s - gone.done[0].t_s
+    assert limit - SC.control_period_s <= took <= limit + 3 * SC.control_period_s
     # meanwhile the axes were held still: the force loop did not act on an old force
     assert control.holds == 1
     held = [c for c in devs.motion.commands if c == ("VEL", {"theta": 0.0, "psi": 0.0, "r": 0.0})]

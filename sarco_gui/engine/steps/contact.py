@@ -11,8 +11,8 @@ from __future__ import annotations
 from sarco_gui import records as R
 from sarco_gui.engine.context import StepContext
 from sarco_gui.engine.steps import Step
-from sarco_gui.engine.tagging import WAIT_S, FrameTagger
 from sarco_gui.engine.stops import PauseRequested, Stopped
+from sarco_gui.engine.tagging import WAIT_S, FrameTagger
 from sarco_gui.records import FaultKind, Outcome, State
 
 __all__ = ["Approach", "Sweep", "settle"]
