@@ -31,8 +31,63 @@ from pathlib import Path
 from sarco_gui.core.frames import HandEye
 from sarco_gui.errors import ConfigError
 
-__all__ = ["CaptureConfig", "Config", "DevicesConfig", "FitConfig", "ScanConfig", "load_config",
-           "as_toml", "with_overrides"]
+__all__ = ["LIMITS", "CaptureConfig", "Config", "DevicesConfig", "FitConfig", "Limits",
+           "ScanConfig", "as_toml", "limits", "load_config", "with_overrides"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The values a numeric setting may take: ``low ≤ value ≤ high``, or ``low ≤ value < high``
+    with ``below_high`` (the force set point must stay under the soft limit)."""
+
+    low: float
+    high: float
+    unit: str = ""
+    below_high: bool = False
+
+    def __contains__(self, value: float) -> bool:
+        return self.low <= value and (value < self.high if self.below_high
+                                      else value <= self.high)
+
+    @property
+    def text(self) -> str:
+        """``"0.5 – under 6 N"``, ``"1 – 8"``: the range as the Settings dialog shows it."""
+        unit = f" {self.unit}" if self.unit and self.unit != "°" else self.unit
+        return f"{self.low:g} – {'under ' if self.below_high else ''}{self.high:g}{unit}"
+
+    def check(self, value: float, key: str) -> None:
+        """Raise ConfigError naming ``key`` and the range unless ``value`` is in it."""
+        if value in self:
+            return
+        unit = f" {self.unit}" if self.unit and self.unit != "°" else self.unit
+        bound = (f"≥ {self.low:g}{unit}" if value < self.low else
+                 f"< {self.high:g}{unit}" if self.below_high else f"≤ {self.high:g}{unit}")
+        raise ConfigError(f"{key} must be {bound} (allowed {self.text}), got {value:g}")
+
+
+# The ranges of the settings the app offers (the Settings dialog shows these and checks them
+# with the same objects), per "section.key"; a function of the section for the limits that
+# depend on another of its settings.
+LIMITS: dict[str, typing.Callable[[typing.Any], Limits]] = {
+    # below 0.5 N the contact (0.4 N threshold) cannot be told from the sensor's noise; the set
+    # point must stay under the soft limit, where the scan warns and slows down
+    "scan.force_setpoint_n": lambda scan: Limits(0.5, scan.force_soft_limit_n, "N",
+                                                 below_high=True),
+    "scan.theta_step_deg": lambda scan: Limits(0.05, 5.0, "°"),
+    "fit.n_arcs": lambda fit: Limits(1, 8),
+}
+
+
+def limits(config: Config, key: str) -> Limits:
+    """The allowed range of the setting ``key`` (``"scan.force_setpoint_n"``) in ``config``."""
+    section = key.split(".")[0]
+    return LIMITS[key](getattr(config, section))
+
+
+def _check_limits(obj, section: str) -> None:
+    for key, make in LIMITS.items():
+        if key.startswith(section + "."):
+            make(obj).check(getattr(obj, key.split(".")[1]), key)
 
 
 @dataclass(frozen=True)
@@ -73,8 +128,7 @@ class FitConfig:
     min_points: int = 200
 
     def __post_init__(self) -> None:
-        if self.n_arcs < 1:
-            raise ConfigError("fit.n_arcs must be ≥ 1")
+        _check_limits(self, "fit")
         if self.method not in ("pratt", "geometric", "paper"):
             raise ConfigError(f"fit.method must be pratt, geometric or paper, got {self.method!r}")
         _positive(self, "outlier_sigma", "min_radius_mm", "max_radius_mm", "max_rms_mm")
@@ -116,15 +170,15 @@ class ScanConfig:
     def __post_init__(self) -> None:
         if self.mode not in ("continuous", "stepwise"):
             raise ConfigError(f"scan.mode must be continuous or stepwise, got {self.mode!r}")
-        _positive(self, "force_setpoint_n", "force_soft_limit_n", "force_hard_limit_n",
-                  "theta_step_deg", "sweep_speed_deg_s", "control_period_s", "watchdog_s",
-                  "window_timeout_s", "ultrasound_watchdog_s", "retract_r_mm")
+        _positive(self, "force_soft_limit_n", "force_hard_limit_n", "sweep_speed_deg_s",
+                  "control_period_s", "watchdog_s", "window_timeout_s", "ultrasound_watchdog_s",
+                  "retract_r_mm")
         if len(set(self.force_calibration_tilts_deg)) < 2:
             raise ConfigError("scan.force_calibration_tilts_deg: at least two different tilts "
                               "are needed to tell the probe's weight from the sensor's bias")
-        if not self.force_setpoint_n < self.force_soft_limit_n < self.force_hard_limit_n:
-            raise ConfigError("scan: need force_setpoint_n < force_soft_limit_n < "
-                              "force_hard_limit_n")
+        if not self.force_soft_limit_n < self.force_hard_limit_n:
+            raise ConfigError("scan: need force_soft_limit_n < force_hard_limit_n")
+        _check_limits(self, "scan")  # the set point under the soft limit among them
         if self.theta_start_deg >= self.theta_end_deg:
             raise ConfigError("scan: need theta_start_deg < theta_end_deg")
 

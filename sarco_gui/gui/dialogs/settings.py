@@ -1,4 +1,10 @@
-"""Settings dialog: the scan settings a clinician may change, with units, saved between runs."""
+"""Settings dialog: the scan settings a clinician may change, with units, saved between runs.
+
+Each number is typed as text and shown with its allowed range beside it (the configuration's own
+:data:`sarco_gui.config.LIMITS`, which also check it): a value out of range is never clamped,
+the dialog says which field and what range, live as it is typed, and Save is refused until it
+is corrected.
+"""
 
 from __future__ import annotations
 
@@ -8,23 +14,21 @@ from PySide6.QtWidgets import (
     QComboBox,
     QDialog,
     QDialogButtonBox,
-    QDoubleSpinBox,
     QFileDialog,
     QFormLayout,
     QHBoxLayout,
     QLabel,
     QLineEdit,
     QPushButton,
-    QSpinBox,
     QVBoxLayout,
     QWidget,
 )
 
-from sarco_gui.config import Config, with_overrides
+from sarco_gui.config import Config, Limits, limits, with_overrides
 from sarco_gui.devices.sim.phantoms import MODELS
 from sarco_gui.errors import ConfigError
 
-__all__ = ["SettingsDialog", "parse_angles"]
+__all__ = ["NumberField", "SettingsDialog", "parse_angles"]
 
 
 def parse_angles(text: str) -> list[float]:
@@ -48,6 +52,47 @@ def _is_number(text: str) -> bool:
     return True
 
 
+class NumberField(QLineEdit):
+    """A number typed as text, checked against its :class:`Limits` but never changed: what is
+    typed stays what it is (a spin box would silently clamp 50 to its maximum, or drop the
+    minus of -1)."""
+
+    def __init__(self, name: str, value: float, lim: Limits, *, integer: bool = False) -> None:
+        super().__init__()
+        self.name, self.limits, self.integer = name, lim, integer
+        self.setValue(value)
+        self.range_label = QLabel(lim.text)  # beside the field
+        self.range_label.setToolTip(f"allowed: {lim.text}")
+
+    def setValue(self, value: float) -> None:  # noqa: N802 - like the Qt spin boxes
+        self.setText(f"{int(value)}" if self.integer else f"{value:g}")
+
+    def problem(self) -> str | None:
+        """Why what is typed is not allowed (naming the field and its range), or None."""
+        try:
+            self.value()
+        except ConfigError as exc:
+            return str(exc)
+        return None
+
+    def value(self) -> float:
+        """The number typed; raises ConfigError naming the field and its range otherwise."""
+        text = self.text().strip().replace("−", "-").replace(",", ".")
+        unit = self.limits.unit
+        if unit and text.endswith(unit):  # "2.5 N"
+            text = text[: -len(unit)].strip()
+        try:
+            v = int(text) if self.integer else float(text)
+        except ValueError:
+            kind = "a whole number" if self.integer else "a number"
+            raise ConfigError(f"{self.name}: {text!r} is not {kind} (allowed "
+                              f"{self.limits.text})") from None
+        if v != v or v not in self.limits:  # v != v: NaN
+            raise ConfigError(f"{self.name}: {text} is outside the allowed {self.limits.text}; "
+                              f"enter a value in that range")
+        return v
+
+
 class SettingsDialog(QDialog):
     """Edits a copy of the configuration; :attr:`result_config` holds the checked result."""
 
@@ -59,29 +104,28 @@ class SettingsDialog(QDialog):
         self.result_sessions_dir: Path = sessions_dir
         sc = config.scan
         form = QFormLayout()
-        self.force = QDoubleSpinBox(suffix=" N", decimals=2, singleStep=0.1)
-        self.force.setRange(0.5, max(0.6, sc.force_soft_limit_n - 0.05))
-        self.force.setValue(sc.force_setpoint_n)
-        self.force.setToolTip(f"Radial force held on the skin; soft limit "
-                              f"{sc.force_soft_limit_n:g} N, hard limit "
-                              f"{sc.force_hard_limit_n:g} N")
-        form.addRow("Force set point", self.force)
+        self.force = NumberField("Force set point", sc.force_setpoint_n,
+                                 limits(config, "scan.force_setpoint_n"))
+        self.force.setToolTip(f"Radial force held on the skin: {self.force.limits.text} (the "
+                              f"soft limit {sc.force_soft_limit_n:g} N warns and slows the "
+                              f"scan; the hard limit {sc.force_hard_limit_n:g} N retracts)")
+        self._number_row(form, "Force set point [N]", self.force)
         self.angles = QLineEdit(", ".join(f"{a:g}" for a in config.capture.angles_deg))
         self.angles.setToolTip("Camera capture angles θ in degrees, e.g. -40, -30, …, 30")
         form.addRow("Capture angles [°]", self.angles)
-        self.step = QDoubleSpinBox(suffix=" °", decimals=2, singleStep=0.1)
-        self.step.setRange(0.05, 5.0)
-        self.step.setValue(sc.theta_step_deg)
-        form.addRow("θ step", self.step)
+        self.step = NumberField("θ step", sc.theta_step_deg,
+                                limits(config, "scan.theta_step_deg"))
+        self.step.setToolTip(f"Arc angle between ultrasound positions: {self.step.limits.text}")
+        self._number_row(form, "θ step [°]", self.step)
         self.mode = QComboBox()
         self.mode.addItem("continuous (about 1 min)", "continuous")
         self.mode.addItem("stepwise (the paper's sequence, about 12 min)", "stepwise")
         self.mode.setCurrentIndex(max(0, self.mode.findData(sc.mode)))
         form.addRow("Sweep mode", self.mode)
-        self.arcs = QSpinBox()
-        self.arcs.setRange(1, 8)
-        self.arcs.setValue(config.fit.n_arcs)
-        form.addRow("Number of arcs", self.arcs)
+        self.arcs = NumberField("Number of arcs", config.fit.n_arcs, limits(config, "fit.n_arcs"),
+                                integer=True)
+        self.arcs.setToolTip(f"Arcs fitted to the thigh's outline: {self.arcs.limits.text}")
+        self._number_row(form, "Number of arcs", self.arcs)
         self.phantom = QComboBox()
         for name in MODELS:
             self.phantom.addItem(name, name)
@@ -100,12 +144,36 @@ class SettingsDialog(QDialog):
         self.error.setWordWrap(True)
         buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Save |
                                    QDialogButtonBox.StandardButton.Cancel)
+        self.save_btn = buttons.button(QDialogButtonBox.StandardButton.Save)
         buttons.accepted.connect(self.accept)
         buttons.rejected.connect(self.reject)
         v = QVBoxLayout(self)
         v.addLayout(form)
         v.addWidget(self.error)
         v.addWidget(buttons)
+        self.numbers = (self.force, self.step, self.arcs)
+        for edit in (*self.numbers, self.angles, self.sessions):
+            edit.textChanged.connect(self.revalidate)
+
+    def _number_row(self, form: QFormLayout, title: str, field: NumberField) -> None:
+        row = QHBoxLayout()
+        row.addWidget(field, 1)
+        row.addWidget(field.range_label)
+        form.addRow(title, row)
+
+    def revalidate(self) -> bool:
+        """Check what is typed now: show the first problem and mark its field, or clear the
+        message once everything is valid again. Returns whether everything is valid."""
+        bad = next((f for f in self.numbers if f.problem()), None)
+        for f in self.numbers:
+            f.setStyleSheet("border: 2px solid #c62828;" if f is bad else "")
+        try:
+            self.build()
+        except ConfigError as exc:
+            self.error.setText(str(exc))
+            return False
+        self.error.setText("")
+        return True
 
     def _browse(self) -> None:
         d = QFileDialog.getExistingDirectory(self, "Sessions folder", self.sessions.text())
@@ -114,11 +182,12 @@ class SettingsDialog(QDialog):
 
     def build(self) -> Config:
         """The configuration the dialog describes. Raises ConfigError with a one-line reason."""
+        values = {f: f.value() for f in self.numbers}  # each names its field and range
         table = {
-            "scan": {"force_setpoint_n": self.force.value(), "theta_step_deg": self.step.value(),
+            "scan": {"force_setpoint_n": values[self.force], "theta_step_deg": values[self.step],
                      "mode": self.mode.currentData()},
             "capture": {"angles_deg": parse_angles(self.angles.text())},
-            "fit": {"n_arcs": self.arcs.value()},
+            "fit": {"n_arcs": values[self.arcs]},
             "devices": {"phantom": self.phantom.currentData()},
         }
         cfg = with_overrides(self.base, table, "settings")
@@ -129,8 +198,8 @@ class SettingsDialog(QDialog):
     def accept(self) -> None:
         try:
             self.result_config = self.build()
-        except ConfigError as exc:
-            self.error.setText(str(exc))
+        except ConfigError:
+            self.revalidate()  # says why and marks the field; the dialog stays open
             return
         self.result_sessions_dir = Path(self.sessions.text().strip()).expanduser()
         super().accept()
