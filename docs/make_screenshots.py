@@ -1,4 +1,5 @@
-"""Make the review and statistics screenshots in docs/ from a saved simulated session.
+"""Make the review, measuring-guides and statistics screenshots in docs/ from a saved simulated
+session.
 
     QT_QPA_PLATFORM=offscreen .venv/bin/python docs/make_screenshots.py SESSION_DIR
 
@@ -10,7 +11,8 @@ The scanning screenshot comes from the app itself::
 Five *simulated* operators measure the bean-curd thickness on the frames nearest
 θ = −40 … 30° at 1, 3 and 5 mm from the block's visible corner (where it reaches full
 thickness; from the frame's centre when the block fills the frame), each click placed at the
-ground-truth boundary plus a random error of about a pixel, the way a person's clicks scatter.
+ground-truth boundary plus a random error of about a pixel, the way a person's clicks scatter;
+each first places the corner (the review's "Pick corner": its 1, 3 and 5 mm guides) there.
 The numbers in the statistics screenshot are therefore the twin's thickness plus click noise,
 not a clinical result.
 """
@@ -52,6 +54,10 @@ def measure_like_operators(folder: Path, n_operators: int = 5, click_sd_px: floa
             # it reaches its full thickness (the corner of its lower face)
             full = ok[(bot[ok] - top[ok]) > 0.95 * np.median(bot[ok] - top[ok])]
             corner = full[0] if ok[0] > 0 else len(top) // 2
+            if ok[0] > 0:  # the corner is in view: the guides' corner, the block to its right
+                book.set_corner(int(fr["index"][i]),
+                                (corner + rng.normal(0, click_sd_px),
+                                 bot[corner] / dz + rng.normal(0, click_sd_px)), toward=1)
             for site, off in SITES.items():
                 c = int(corner + round(off / dl))
                 if c not in set(full) and ok[0] > 0 or not np.isfinite(top[c] + bot[c]):
@@ -76,11 +82,20 @@ def main(folder: str) -> None:
     win.show_frame(int(np.argmin(np.abs(fr["theta_deg"] - (-40)))))
     app.processEvents()
     save_screenshot(win, docs / "screenshot-review.png")
+    # the guides close up: zoomed on the block's corner, the next site (5 mm) current
+    c = win.book.corner(int(fr["index"][win.index]))
+    if c is not None:
+        x, y = win.to_view((c.x_px, c.y_px))
+        win.set_site("bean curd 5 mm")
+        win.vb.setRange(xRange=(x - 5, x + 13), yRange=(y - 16, y + 8), padding=0.0)
+        app.processEvents()
+        save_screenshot(win, docs / "screenshot-measure-guides.png")
     stats = win.open_statistics()
     stats.resize(900, 560)
     app.processEvents()
     save_screenshot(stats, docs / "screenshot-statistics.png")
-    print("saved docs/screenshot-review.png and docs/screenshot-statistics.png")
+    print("saved docs/screenshot-review.png, screenshot-measure-guides.png and "
+          "screenshot-statistics.png")
 
 
 if __name__ == "__main__":

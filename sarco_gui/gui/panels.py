@@ -251,6 +251,10 @@ class UltrasoundPanel(_Panel):
                           f"θ {f.theta_deg:.2f}° · ψ {f.psi_deg:.2f}° · r {f.r_mm:.1f} mm · "
                           f"Fr {f.force_n:.2f} N" + (f" · {f.problem}" if f.problem else ""))
 
+    def fit_view(self) -> None:
+        """Show the whole frame again (after zooming or panning)."""
+        self._frame_view()
+
     def _frame_view(self, *_) -> None:
         if self.geometry_mm is not None:
             x, y, w, h = self.geometry_mm

@@ -6,7 +6,9 @@ append-only JSON Lines event log (docs/session-format.md). Each line is one even
     {"event": "add"|"move"|"delete", "cause": "edit"|"undo"|"redo", "at": ISO 8601,
      "operator": who did it, "measurement": {the whole measurement after the event}}
 
-and the current state is the replay of the log. Undo and redo are written as the inverse (or
+and the current state is the replay of the log. An operator's corner of the bean-curd block on a
+frame (where the review draws its 1, 3 and 5 mm guides) is a ``"corner"`` event in the same log.
+Undo and redo are written as the inverse (or
 repeated) event, so the file tells the whole history and its replay is what the screen shows.
 Each event is flushed and fsynced as it is written: killing the process loses nothing already
 placed, and a last line cut off mid-write is skipped on reading and reported in ``problems``.
@@ -26,8 +28,9 @@ from pathlib import Path
 
 from sarco_gui.errors import SessionFormatError
 
-__all__ = ["CSV_COLUMNS", "LOG_NAME", "SITES", "Measurement", "MeasurementBook", "export_csv",
-           "read_measurements", "thickness_mm"]
+__all__ = ["CSV_COLUMNS", "GUIDE_OFFSETS_MM", "LOG_NAME", "SITES", "SITE_GROUPS", "Corner",
+           "Measurement", "MeasurementBook", "export_csv", "next_site", "read_measurements",
+           "thickness_mm"]
 
 SITES = ("bean curd 1 mm", "bean curd 3 mm", "bean curd 5 mm", "subcutaneous fat",
          "rectus femoris", "vastus intermedius", "custom")
@@ -35,8 +38,24 @@ SITES = ("bean curd 1 mm", "bean curd 3 mm", "bean curd 5 mm", "subcutaneous fat
 block's upper-right corner along its upper line; fat, rectus femoris (RF) and vastus
 intermedius (VI) on thighs; ``custom`` carries a free-text label."""
 
+SITE_GROUPS = (SITES[0:3], SITES[3:6], SITES[6:])
+"""The sites measured one after the other on a frame: the bean curd's three, the thigh's three
+layers, and the custom site alone."""
+
+GUIDE_OFFSETS_MM = {"bean curd 1 mm": 1.0, "bean curd 3 mm": 3.0, "bean curd 5 mm": 5.0}
+"""The bean-curd sites' lateral distance from the block's corner."""
+
+
+def next_site(site: str) -> str:
+    """The site to measure after ``site`` on the same frame: the next of its group, back to the
+    group's first after its last (ready for the next frame); ``custom`` stays."""
+    group = next(g for g in SITE_GROUPS if _site(site) in g)
+    return group[(group.index(site) + 1) % len(group)]
+
+
 LOG_NAME = "measurements.jsonl"
 EVENTS = ("add", "move", "delete")
+CORNER = "corner"
 CSV_COLUMNS = ("id", "site", "label", "operator", "frame_index", "theta_deg", "thickness_mm",
                "p1_x_px", "p1_y_px", "p2_x_px", "p2_y_px", "axial_mm_per_px",
                "lateral_mm_per_px", "created_at", "modified_at", "frame_file")
@@ -124,12 +143,43 @@ class Measurement:
         return m
 
 
+@dataclass(frozen=True)
+class Corner:
+    """Where an operator put the bean-curd block's corner on one frame, and on which side of
+    it the block lies: the review draws guides at 1, 3 and 5 mm from it, toward the block."""
+
+    frame_index: int
+    x_px: float  # column, sub-pixel
+    y_px: float  # row
+    toward: int  # +1: the block lies toward larger columns (right), -1: smaller (left)
+    operator: str
+
+    def to_dict(self) -> dict:
+        return {"x_px": self.x_px, "y_px": self.y_px, "toward": self.toward}
+
+    @classmethod
+    def from_event(cls, ev: dict) -> Corner | None:
+        """The corner a ``corner`` event sets (None: it was cleared). Raises ValueError,
+        KeyError or TypeError when the event is not valid."""
+        c = ev["corner"]
+        frame, operator = int(ev["frame_index"]), str(ev["operator"])
+        if c is None:
+            return None
+        x, y = _point((c["x_px"], c["y_px"]), "corner")
+        toward = int(c["toward"])
+        if toward not in (1, -1):
+            raise ValueError(f"corner toward must be 1 or -1, got {toward}")
+        return cls(frame, x, y, toward, operator)
+
+
 def _replay(path: Path, state: dict[str, Measurement], seq: dict[str, int],
             problems: list[str], offset: int = 0, line: int = 1, *,
-            final: bool = True) -> tuple[int, int, bool]:
+            final: bool = True,
+            corners: dict[tuple[str, int], Corner] | None = None) -> tuple[int, int, bool]:
     """Apply the events of ``path`` from byte ``offset`` (which starts line number ``line``).
 
     ``seq`` numbers the measurements in the order they first appear (the order of ``all()``).
+    ``corners`` (when given) gets each operator's corner per frame, by (operator, frame index).
 
     Returns the new offset, the number of the line it starts, and whether the file ends in
     the middle of a line. With ``final`` a last line without its newline (the program was
@@ -154,6 +204,16 @@ def _replay(path: Path, state: dict[str, Measurement], seq: dict[str, int],
         try:
             ev = json.loads(raw.decode("utf-8"))
             kind = ev["event"]
+            if kind == CORNER:
+                corner = Corner.from_event(ev)
+                key = (str(ev["operator"]), int(ev["frame_index"]))
+                if corners is None:
+                    pass
+                elif corner is None:
+                    corners.pop(key, None)
+                else:
+                    corners[key] = corner
+                continue
             if kind not in EVENTS:
                 raise ValueError(f"unknown event {kind!r}")
             m = Measurement.from_dict(ev["measurement"])
@@ -215,8 +275,9 @@ class MeasurementBook:
         self.problems: list[str] = []
         self._state: dict[str, Measurement] = {}
         self._seq: dict[str, int] = {}
+        self._corners: dict[tuple[str, int], Corner] = {}
         self._offset, self._line, _ = _replay(self.path, self._state, self._seq,
-                                              self.problems)
+                                              self.problems, corners=self._corners)
         # each entry: (before, after); None for "did not exist"
         self._undo: list[tuple[Measurement | None, Measurement | None]] = []
         self._redo: list[tuple[Measurement | None, Measurement | None]] = []
@@ -238,6 +299,11 @@ class MeasurementBook:
 
     def __len__(self) -> int:
         return len(self.all())
+
+    def corner(self, frame_index: int) -> Corner | None:
+        """This operator's corner of the bean-curd block on the frame, if they placed one."""
+        self._sync()
+        return self._corners.get((self.operator, int(frame_index)))
 
     @property
     def can_undo(self) -> bool:
@@ -285,6 +351,25 @@ class MeasurementBook:
         old = self.get(mid)
         self._write("delete", "edit", old)
         self._edited(old, None)
+
+    def set_corner(self, frame_index: int, corner_px, toward: int) -> Corner:
+        """Place (or move) this operator's corner of the block on a frame; ``toward`` is the
+        side the block lies on (+1 right, -1 left). Guides are not measurements: not undone."""
+        x, y = _point(corner_px, "corner")
+        if toward not in (1, -1):
+            raise ValueError(f"toward must be 1 or -1, got {toward!r}")
+        c = Corner(int(frame_index), x, y, int(toward), self.operator)
+        self._sync()
+        self._append({"event": CORNER, "cause": "edit", "at": _now(), "operator": self.operator,
+                      "frame_index": c.frame_index, "corner": c.to_dict()})
+        return c
+
+    def clear_corner(self, frame_index: int) -> None:
+        """Remove this operator's corner (and so the guides) from a frame."""
+        if self.corner(frame_index) is None:
+            return
+        self._append({"event": CORNER, "cause": "edit", "at": _now(), "operator": self.operator,
+                      "frame_index": int(frame_index), "corner": None})
 
     def undo(self) -> Measurement | None:
         """Undo this book's last edit; returns the measurement as it is now (None if the undo
@@ -336,11 +421,13 @@ class MeasurementBook:
         if size > self._offset:
             self._offset, self._line, _ = _replay(self.path, self._state, self._seq,
                                                   self.problems, self._offset, self._line,
-                                                  final=False)
+                                                  final=False, corners=self._corners)
 
     def _write(self, kind: str, cause: str, m: Measurement) -> None:
-        event = {"event": kind, "cause": cause, "at": _now(), "operator": self.operator,
-                 "measurement": m.to_dict()}
+        self._append({"event": kind, "cause": cause, "at": _now(), "operator": self.operator,
+                      "measurement": m.to_dict()})
+
+    def _append(self, event: dict) -> None:
         line = json.dumps(event, ensure_ascii=False, separators=(",", ":")) + "\n"
         data = line.encode("utf-8")
         new_file = not self.path.exists()

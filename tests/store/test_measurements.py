@@ -15,6 +15,7 @@ from sarco_gui.store.measurements import (
     Measurement,
     MeasurementBook,
     export_csv,
+    next_site,
     read_measurements,
     thickness_mm,
 )
@@ -227,3 +228,36 @@ def test_all_keeps_the_order_of_placing_even_after_undoing_a_delete(tmp_path):
     book.undo()
     book.undo()
     assert book.all() == placed == read_measurements(tmp_path)[0]
+
+
+def test_next_site_goes_through_each_group_and_back():
+    assert [next_site(s) for s in SITES] == [
+        "bean curd 3 mm", "bean curd 5 mm", "bean curd 1 mm", "rectus femoris",
+        "vastus intermedius", "subcutaneous fat", "custom"]
+    with pytest.raises(ValueError, match="unknown site"):
+        next_site("biceps")
+
+
+def test_corners_are_kept_per_frame_and_operator_and_not_measurements(tmp_path):
+    a, b = MeasurementBook(tmp_path, "op1"), MeasurementBook(tmp_path, "op2")
+    m = _add(a)
+    a.set_corner(3, (40.5, 37.0), toward=1)
+    a.set_corner(3, (41.5, 37.0), toward=-1)  # moved and flipped: the last one counts
+    b.set_corner(3, (10.0, 5.0), toward=1)
+    a.set_corner(4, (1.0, 2.0), toward=1)
+    a.clear_corner(4)
+    c = MeasurementBook(tmp_path, "op1").corner(3)  # read back from the file
+    assert (c.x_px, c.y_px, c.toward, c.operator) == (41.5, 37.0, -1, "op1")
+    assert a.corner(4) is None and MeasurementBook(tmp_path, "op1").corner(4) is None
+    assert a.corner(3).toward == -1 and a.corner(9) is None
+    assert a.corner(3) != b.corner(3) and b.corner(3).x_px == 10.0
+    assert read_measurements(tmp_path) == ([m], [])  # guides are not measurements
+    assert a.all() == [m] and a.can_undo  # undo still undoes the measurement
+    a.undo()
+    assert a.all() == [] and a.corner(3) is not None
+    with pytest.raises(ValueError, match="toward"):
+        a.set_corner(3, (1.0, 1.0), toward=0)
+    # a damaged corner line is skipped and reported, like any other
+    with open(tmp_path / "measurements.jsonl", "a") as f:
+        f.write('{"event": "corner", "operator": "op1", "frame_index": 5, "corner": {}}\n')
+    assert "line 8: damaged" in read_measurements(tmp_path)[1][0]

@@ -1,9 +1,11 @@
-"""The review's measuring tools: the ultrasound view box (the left button measures, the right
-button and the wheel pan and zoom) and the table of a session's measurements."""
+"""The review's measuring tools: the ultrasound view box (the left button measures or picks the
+block's corner; the wheel zooms, the right or middle button drags the frame) and the table of a
+session's measurements."""
 
 from __future__ import annotations
 
 import pyqtgraph as pg
+from pyqtgraph import functions as fn
 from PySide6.QtCore import QPointF, Qt, Signal
 from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget
 
@@ -26,22 +28,34 @@ def measurement_table() -> QTableWidget:
 
 class MeasureViewBox(pg.ViewBox):
     """A ViewBox whose left button measures (click, click — or press, drag, release) while the
-    tool is on; the right button and the wheel still pan and zoom."""
+    tool is on, or picks one point (the block's corner) while :attr:`picking_corner`; the wheel
+    zooms about the pointer and the right or middle button drags the frame (pans)."""
 
     picked = Signal(QPointF, QPointF)  # two points in view coordinates (mm)
     first_point = Signal(object)  # QPointF of a pending first click, or None when cleared
+    corner_picked = Signal(QPointF)  # the point clicked while picking_corner (then off again)
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.measuring = True
+        self.picking_corner = False
         self._pending: QPointF | None = None
         self._drag_start: QPointF | None = None
+
+    def zoom(self, factor: float) -> None:
+        """Zoom about the view's centre: ``factor`` > 1 magnifies."""
+        self.scaleBy((1.0 / factor, 1.0 / factor))
 
     def clear_pending(self) -> None:
         self._pending = None
         self.first_point.emit(None)
 
     def mouseClickEvent(self, ev) -> None:  # noqa: N802 - Qt API
+        if self.picking_corner and ev.button() == Qt.MouseButton.LeftButton:
+            ev.accept()
+            self.picking_corner = False
+            self.corner_picked.emit(self.mapSceneToView(ev.scenePos()))
+            return
         if not (self.measuring and ev.button() == Qt.MouseButton.LeftButton):
             super().mouseClickEvent(ev)
             return
@@ -56,6 +70,15 @@ class MeasureViewBox(pg.ViewBox):
             self.picked.emit(p1, p)
 
     def mouseDragEvent(self, ev, axis=None) -> None:  # noqa: N802 - Qt API
+        if ev.button() in (Qt.MouseButton.RightButton, Qt.MouseButton.MiddleButton):
+            self._pan(ev)
+            return
+        if self.picking_corner and ev.button() == Qt.MouseButton.LeftButton:
+            ev.accept()  # a shaky click: the corner is where the button went down
+            if ev.isFinish():
+                self.picking_corner = False
+                self.corner_picked.emit(self.mapSceneToView(ev.buttonDownScenePos()))
+            return
         if not (self.measuring and ev.button() == Qt.MouseButton.LeftButton):
             super().mouseDragEvent(ev, axis)
             return
@@ -67,3 +90,12 @@ class MeasureViewBox(pg.ViewBox):
             p1, self._drag_start = self._drag_start, None
             self.first_point.emit(None)
             self.picked.emit(p1, self.mapSceneToView(ev.scenePos()))
+
+    def _pan(self, ev) -> None:
+        """Move the frame with the pointer (pyqtgraph's own left-button pan)."""
+        ev.accept()
+        tr = fn.invertQTransform(self.childGroup.transform())
+        d = tr.map(ev.lastPos() - ev.pos()) - tr.map(QPointF(0.0, 0.0))
+        self._resetTarget()
+        self.translateBy(x=d.x(), y=d.y())
+        self.sigRangeChangedManually.emit(self.state["mouseEnabled"])

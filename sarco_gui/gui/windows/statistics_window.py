@@ -1,11 +1,13 @@
 """The statistics view, like the paper's Table 4: per site and operator, the mean ± SD of the
-thickness across the scan angles, the all-operator average, and a CSV export."""
+thickness across the scan angles, the all-operator average, and a CSV export. Close (or Esc)
+closes it."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from PySide6.QtCore import Qt
+from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QFileDialog,
     QHBoxLayout,
@@ -64,9 +66,14 @@ class StatisticsWindow(QMainWindow):
         self.export_btn = QPushButton("Export CSV …")
         self.export_btn.clicked.connect(self._export_clicked)
         self.export_btn.setEnabled(bool(self.rows))
+        self.close_btn = QPushButton("Close")
+        self.close_btn.setToolTip("Close this window (Esc)")
+        self.close_btn.clicked.connect(self.close)
+        QShortcut(QKeySequence(Qt.Key.Key_Escape), self, self.close)
         row = QHBoxLayout()
         row.addStretch(1)
         row.addWidget(self.export_btn)
+        row.addWidget(self.close_btn)
         body = QWidget()
         v = QVBoxLayout(body)
         if not self.rows:
