@@ -88,8 +88,9 @@ class NumberField(QLineEdit):
             raise ConfigError(f"{self.name}: {text!r} is not {kind} (allowed "
                               f"{self.limits.text})") from None
         if v != v or v not in self.limits:  # v != v: NaN
-            raise ConfigError(f"{self.name}: {text} is outside the allowed {self.limits.text}; "
-                              f"enter a value in that range")
+            shown = f"{text} {unit}" if unit and unit != "°" else f"{text}{unit}"
+            raise ConfigError(f"{self.name}: {shown} is outside the allowed "
+                              f"{self.limits.text}; enter a value in that range")
         return v
 
 
