@@ -154,8 +154,8 @@ class ScanConfig:
     # each stream's own limit is 3 sample periods + serial_latency_s + serial_stall_s
     serial_latency_s: float = 0.016  # bytes a USB-serial adapter holds back (FTDI's latency
     # timer: 16 ms by default); data older than 3 samples + this: the axes wait in contact
-    serial_stall_s: float = 0.25  # the longest delivery stall of a sound serial line: USB-serial
-    # adapters 50–100 ms; Linux's tty receive work with both cores busy: up to 197 ms measured
+    serial_stall_s: float = 0.5  # the longest delivery stall of a sound serial line: USB-serial
+    # adapters 50–100 ms; Linux's tty receive work on a loaded PC: up to 0.4 s measured
     approach_standoff_mm: float = 6.0  # start the approach this far outside the fitted arc
     approach_speed_mm_s: float = 3.0
     contact_threshold_n: float = 0.4

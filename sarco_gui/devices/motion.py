@@ -66,7 +66,7 @@ class MotionController:
 
     def __init__(self, transport: Transport, now: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 reply_timeout_s: float = 0.3, trail: int = 1024) -> None:
+                 reply_timeout_s: float = 0.5, trail: int = 1024) -> None:
         self.transport = transport
         self.now = now
         self.sleep = sleep
