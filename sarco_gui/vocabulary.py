@@ -34,6 +34,11 @@ class State(StrEnum):
     FAULT = "Fault"
     EMERGENCY_STOP = "EmergencyStop"
 
+    @property
+    def label(self) -> str:
+        """The name an operator reads ("Emergency stop", not the value ``EmergencyStop``)."""
+        return _STATE_LABELS.get(self, self.value)
+
 
 class Outcome(StrEnum):
     """How a run ended (``SessionClosed.state``, ``session.json`` ``state``)."""
@@ -47,6 +52,16 @@ class Outcome(StrEnum):
     def exit_status(self) -> int:
         """``sarco scan``'s exit status for this outcome."""
         return {Outcome.DONE: 0, Outcome.ABORTED: 3}.get(self, 4)
+
+    @property
+    def label(self) -> str:
+        """The name an operator reads ("Emergency stop", not ``emergency-stop``)."""
+        return self.value.replace("-", " ").capitalize()
+
+
+_STATE_LABELS = {State.MOVE_TO_SCAN_PLANE: "Move to scan plane",
+                 State.CALIBRATE_FORCE: "Force calibration", State.RETURN_HOME: "Return home",
+                 State.EMERGENCY_STOP: "Emergency stop"}  # the others read as they are
 
 
 class Command(StrEnum):

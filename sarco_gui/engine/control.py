@@ -111,7 +111,7 @@ class Control:
             self.slow, self._soft_warned = 1.0, False
         if st.flag("estop"):
             raise Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP,
-                          "emergency stop (controller input)", DeviceKind.MOTION)
+                          "emergency stop", DeviceKind.MOTION)  # the engine words it
         if st.flag("fault"):
             raise DeviceError(f"motion controller fault {st.fault}", device=DeviceKind.MOTION)
         return st

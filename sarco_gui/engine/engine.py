@@ -29,13 +29,13 @@ from sarco_gui.engine.states import TERMINAL, check_transition
 from sarco_gui.engine.steps import Step
 from sarco_gui.engine.stops import PauseRequested, Stopped
 from sarco_gui.errors import DeviceError, SarcoError
-from sarco_gui.records import Command, FaultKind, Outcome, State
+from sarco_gui.records import Command, DeviceKind, FaultKind, Outcome, State
 
 __all__ = ["ScanEngine", "Stopped"]
 
 log = logging.getLogger(__name__)
 
-REACTIONS = {Outcome.EMERGENCY_STOP: "all axes stopped; drives reset and probe retracted",
+REACTIONS = {Outcome.EMERGENCY_STOP: "all axes stopped and the probe retracted",
              Outcome.FAULT: "probe retracted",
              Outcome.ABORTED: "probe retracted and returned home"}
 STOP_STATES = {Outcome.EMERGENCY_STOP: State.EMERGENCY_STOP, Outcome.FAULT: State.FAULT,
@@ -150,7 +150,7 @@ class ScanEngine:
     # --- what steps call ------------------------------------------------------------------
     def _check_stops(self) -> None:
         if self._estop.is_set():
-            raise Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP, "emergency stop pressed")
+            raise Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP, "emergency stop")
         if self._abort.is_set():
             raise Stopped(Outcome.ABORTED, FaultKind.ABORT, "aborted by the operator")
         if self._critical_failure is not None:
@@ -179,12 +179,10 @@ class ScanEngine:
             with self.estop_lock:  # an e-stop in flight (its command sent, not yet flagged)
                 estop = self._estop.is_set()
             st = self.devs.motion.status
-            if estop:  # a command refused, or a fault seen, because the axes were just stopped
-                self._stop(Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP,
-                                   "emergency stop pressed"))
-            elif st is not None and st.flag("estop"):  # the controller's own e-stop input,
-                self._stop(Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP,  # seen first as a
-                                   "emergency stop (controller input)"))  # refused command
+            # a command refused, or a fault seen, because the axes were just stopped (by the
+            # app, or by the controller's own e-stop input)
+            if estop or (st is not None and st.flag("estop")):
+                self._stop(Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP, "emergency stop"))
             else:
                 self._stop(Stopped(Outcome.FAULT, FaultKind.DEVICE, str(exc), exc.device))
         except SarcoError as exc:
@@ -245,7 +243,20 @@ class ScanEngine:
         self._check_stops()
 
     # --- every way out ---------------------------------------------------------------------
+    def _worded_estop(self) -> Stopped:
+        """Every emergency stop in one wording, its source as a detail. The app's stop also
+        raises the controller's e-stop flag, so whichever the steps saw first says nothing of
+        who pressed it: the app's request, taken under the lock its command went out under,
+        does."""
+        with self.estop_lock:
+            app = self._estop.is_set()
+        return Stopped(Outcome.EMERGENCY_STOP, FaultKind.ESTOP, "emergency stop (" + (
+            "pressed in the app)" if app else "the controller's e-stop input)"),
+            None if app else DeviceKind.MOTION)
+
     def _stop(self, stop: Stopped) -> None:
+        if stop.outcome == Outcome.EMERGENCY_STOP:
+            stop = self._worded_estop()
         log.warning("scan stopping: %s (%s)", stop.message, stop.kind)
         self._to(STOP_STATES[stop.outcome], stop.message)
         reaction = REACTIONS[stop.outcome]

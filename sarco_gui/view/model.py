@@ -21,10 +21,11 @@ from sarco_gui.core.frames import apply, camera_pose
 from sarco_gui.core.kinematics import ProbePose, probe_pose
 from sarco_gui.view.events import Event, Topic
 from sarco_gui.view.ring import RingBuffer
-from sarco_gui.vocabulary import DeviceKind, Outcome, State
+from sarco_gui.vocabulary import DeviceKind, FaultKind, Outcome, State
 
-__all__ = ["CLOUD_POINTS", "PLANE_POINTS", "TELEMETRY_CAPACITY", "TELEMETRY_FIELDS", "Cloud",
-           "FrameView", "Light", "PathView", "ScanView", "display_points", "force_is_radial"]
+__all__ = ["CLOUD_POINTS", "ESTOP_ADVICE", "PLANE_POINTS", "TELEMETRY_CAPACITY",
+           "TELEMETRY_FIELDS", "Cloud", "FrameView", "Light", "PathView", "ScanView",
+           "display_points", "fault_message", "force_is_radial", "outcome_text"]
 
 TELEMETRY_CAPACITY = 15 * 60 * 100  # 15 minutes of 100 Hz telemetry (a live window)
 TELEMETRY_FIELDS = ("t_s", "r_mm", "theta_deg", "psi_deg", "force_n", "force_setpoint_n",
@@ -54,6 +55,27 @@ def display_points(points, k: int) -> np.ndarray:
     if len(valid) > k:
         valid = valid[np.linspace(0, len(valid) - 1, k).astype(np.int64)]
     return np.ascontiguousarray(pts[valid])
+
+
+ESTOP_ADVICE = "Check the subject before the next scan."
+
+
+def fault_message(r: R.FaultRecord) -> str:
+    """What the operator reads of a fault: every emergency stop in the same words (whatever
+    pressed it: the record's message keeps the source), any other fault as what happened and
+    what the scanner did about it."""
+    if r.kind == FaultKind.ESTOP:
+        return f"Emergency stop: {r.reaction}. {ESTOP_ADVICE}"
+    return f"Fault: {r.message} — {r.reaction}."
+
+
+def outcome_text(state: str, reason: str) -> str:
+    """How a run ended, in the operator's words: "Done: scan complete", "Aborted by the
+    operator — …", "Emergency stop (pressed in the app) — …" (never ``emergency-stop: …``)."""
+    label = Outcome(state).label
+    if reason.lower().startswith(label.lower()):
+        return reason[:1].upper() + reason[1:]
+    return f"{label}: {reason}" if reason else label
 
 
 @dataclass(frozen=True)
@@ -251,7 +273,7 @@ class ScanView:
 
     def _on_FaultRecord(self, r: R.FaultRecord) -> None:  # noqa: N802
         self.faults.append(r)
-        self.message = f"FAULT: {r.message} → {r.reaction}"
+        self.message = fault_message(r)
         kind = self.device_of(r)
         if kind is not None:
             self.lights[kind] = Light("fault", r.message)
@@ -260,7 +282,7 @@ class ScanView:
 
     def _on_SessionClosed(self, r: R.SessionClosed) -> None:  # noqa: N802
         self.outcome = (Outcome(r.state), r.reason)
-        self.stage = f"{r.state}: {r.reason}"
+        self.stage = outcome_text(r.state, r.reason)
         self._bump(Topic.STATUS, Topic.SESSION)
 
     def extend_telemetry(self, *, t_s, r_mm, theta_deg, psi_deg, force_n, force_setpoint_n,

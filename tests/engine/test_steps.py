@@ -498,3 +498,24 @@ def test_a_stream_that_really_stops_still_trips_at_its_limit(tmp_path):
     assert state == Outcome.FAULT and "no data from the force sensor" in reason
     fault = next(r for r in run.of(R.StateChanged) if r.new == State.FAULT)
     assert fault.t_s - gone.done[0].t_s <= SC.watchdog_s + 3 * SC.control_period_s
+
+
+@pytest.mark.parametrize("source", ["app", "controller"])
+def test_every_emergency_stop_is_worded_alike_with_its_source_as_a_detail(source):
+    """The app's stop also raises the controller's e-stop flag, which the control loop may see
+    first: the words must not depend on which the steps saw (they did: "emergency stop pressed"
+    or "emergency stop (controller input)" for the same press)."""
+    devs = instant_devices()
+    eng = ScanEngine(devs, config(**SHORT))
+    recs = []
+    eng.subscribe(recs.append)
+    press = eng.emergency_stop if source == "app" else devs.motion.emergency_stop
+    eng.subscribe(when(in_sweep_after(3.0), lambda r: press()))
+    eng.run()
+    detail = {"app": "pressed in the app", "controller": "the controller's e-stop input"}[source]
+    assert eng.outcome == (Outcome.EMERGENCY_STOP,
+                           f"emergency stop ({detail}) — all axes stopped and the probe retracted")
+    [fault] = [r for r in recs if isinstance(r, R.FaultRecord)]
+    assert fault.kind == FaultKind.ESTOP and fault.message == f"emergency stop ({detail})"
+    assert fault.reaction == "all axes stopped and the probe retracted"
+    assert devs.motion.pos["r"] >= RETRACTED

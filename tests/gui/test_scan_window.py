@@ -16,10 +16,13 @@ from sarco_gui.vocabulary import State
 from tests.conftest import fast_twin
 
 
-def _window(qtbot, tmp_path, **scan):
+def _window(qtbot, tmp_path, subject: str | None = "S-test", **scan):
+    """The window on the fast twin; ``subject`` pre-filled (None: the field starts empty, and
+    Start asks before scanning without a pseudonym)."""
     cfg = fast_twin(Config())  # the scan's logic and the window, not the device's fidelity
     cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan))
-    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"])
+    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"]
+                          + (["--subject", subject] if subject else []))
     win = MainWindow(cfg, opts)
     qtbot.addWidget(win)
     win.show()
@@ -34,7 +37,7 @@ def _engine_in(win, state: str) -> bool:
 
 
 def test_start_button_runs_a_scan_to_done_and_writes_a_session(qtbot, tmp_path):
-    win = _window(qtbot, tmp_path, theta_start_deg=-10.0, theta_end_deg=0.0)
+    win = _window(qtbot, tmp_path, subject=None, theta_start_deg=-10.0, theta_end_deg=0.0)
     qtbot.keyClicks(win.subject, "S-001")
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
         qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
@@ -79,7 +82,7 @@ def test_emergency_stop_from_the_button_and_the_shortcut(qtbot, tmp_path, how):
         else:
             qtbot.keyClick(win, Qt.Key.Key_Escape)
     assert sig.args == ["emergency-stop"], win.outcome
-    assert win.status.state_label.text() == "EmergencyStop"
+    assert win.status.state_label.text() == "Emergency stop"
     assert "retracted" in win.outcome[1]
 
 

@@ -17,7 +17,8 @@ def test_devices_that_cannot_open_are_reported_and_nothing_is_left_running(qtbot
     cfg = Config()
     cfg = dataclasses.replace(cfg, devices=dataclasses.replace(
         cfg.devices, motion_port=str(tmp_path / "no-such-port")))
-    opts = parse_gui_args(["--sessions-dir", str(tmp_path / "sessions"), "--speed", "max"])
+    opts = parse_gui_args(["--sessions-dir", str(tmp_path / "sessions"), "--speed", "max",
+                           "--subject", "S-test"])
     win = MainWindow(cfg, opts)
     qtbot.addWidget(win)
     with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
@@ -35,7 +36,7 @@ def test_the_phantom_option_reaches_the_scan_process(qtbot, tmp_path):
     """``--phantom`` goes from the window to the scan process's devices: a phantom the twin
     does not have is refused there (a known one would only show after a whole scan)."""
     opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max",
-                           "--phantom", "thigh"])
+                           "--phantom", "thigh", "--subject", "S-test"])
     assert opts.phantom == "thigh"
     win = MainWindow(Config(), dataclasses.replace(opts, phantom="no-such-phantom"))
     qtbot.addWidget(win)

@@ -94,7 +94,7 @@ def test_frames_and_the_probe_at_the_last_frame(live, replayed):
 def test_state_outcome_messages_and_lights(live, replayed):
     for m in (live, replayed):
         assert m.state == State.DONE and m.outcome == (Outcome.DONE, "scan complete")
-        assert m.stage == "done: scan complete"
+        assert m.stage == "Done: scan complete"
         assert {k: v.state for k, v in m.lights.items()} == dict.fromkeys(DeviceKind, "ok")
     assert live.lights == replayed.lights and live.ports == replayed.ports
     assert live.session_id == replayed.session_id
@@ -144,8 +144,8 @@ def test_faults_name_their_device_and_the_port_is_only_a_fallback():
     m.feed(R.FaultRecord(3.0, "internal", "the scan process ended unexpectedly (exit code "
                          "-9)", "check the probe"))
     assert m.lights == before
-    assert m.message == "FAULT: the scan process ended unexpectedly (exit code -9) → check " \
-                        "the probe"
+    assert m.message == "Fault: the scan process ended unexpectedly (exit code -9) — check " \
+                        "the probe."
 
 
 def test_reset_forgets_the_scan_and_every_topic_changes():

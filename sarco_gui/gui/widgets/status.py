@@ -12,8 +12,15 @@ from PySide6.QtWidgets import QGroupBox, QLabel, QProgressBar, QPushButton, QVBo
 from sarco_gui.errors import SarcoError
 from sarco_gui.store.summary import summarize
 from sarco_gui.view import ScanView, Topic, Versions
+from sarco_gui.vocabulary import State
 
-__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text"]
+__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text", "state_label"]
+
+
+def state_label(state: str) -> str:
+    """A state as the operator reads it ("Emergency stop"); a state of another version's
+    session as it was written."""
+    return State(state).label if state in State._value2member_map_ else str(state)
 
 
 def set_text(label, text: str) -> None:
@@ -46,7 +53,7 @@ class StatusPanel(QGroupBox):
         if not self._seen.changed():
             return False
         m = self.model
-        set_text(self.state_label, m.state)
+        set_text(self.state_label, state_label(m.state))
         set_text(self.stage_label, m.stage)
         value = int(m.fraction * 1000)
         if value != self.progress.value():

@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QMainWindow,
+    QMessageBox,
     QPushButton,
     QSplitter,
     QVBoxLayout,
@@ -36,11 +37,12 @@ from sarco_gui.gui.dialogs.settings import SettingsDialog
 from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, UltrasoundPanel
 from sarco_gui.gui.views.cloud3d import CloudView3D
 from sarco_gui.gui.widgets.device_lights import DeviceLights
+from sarco_gui.gui.widgets.estop import EmergencyStop
 from sarco_gui.gui.widgets.status import StatusPanel, SummaryBox, set_text
 from sarco_gui.runner import ScanLauncher
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
 from sarco_gui.view import ScanView, Topic, Versions
-from sarco_gui.vocabulary import State
+from sarco_gui.vocabulary import Outcome, State
 
 __all__ = ["MainWindow", "save_screenshot"]
 
@@ -92,6 +94,10 @@ class MainWindow(QMainWindow):
         self._messages = Versions(self.model, Topic.MESSAGES)
         self.bridge = EngineBridge(self)
         self.bridge.connect_to(self.on_record)
+        self.estop = EmergencyStop(self)  # Esc and a button in every window, while a scan runs
+        self.estop.pressed.connect(self.emergency_stop)
+        self.subject_question: QMessageBox | None = None
+        self._check_subject = False  # after an emergency stop, until the operator confirms
         self._phase = 0
         device = "simulated device" if options.sim else "real device"
         self.setWindowTitle(f"sarco_gui {__version__} — {device}")
@@ -142,7 +148,9 @@ class MainWindow(QMainWindow):
         lv = QVBoxLayout(left)
         who = QGroupBox("Subject")
         form = QFormLayout(who)
-        self.subject = QLineEdit(self.options.subject or "anonymous")
+        # never remembered between launches (a pseudonym is the subject's), never pre-set
+        self.subject = QLineEdit(self.options.subject or "")
+        self.subject.setPlaceholderText("the subject's pseudonym")
         self.operator = QLineEdit(self._saved_operator)
         form.addRow("Pseudonym", self.subject)
         form.addRow("Operator", self.operator)
@@ -158,11 +166,10 @@ class MainWindow(QMainWindow):
                                      "font-weight: bold;")
         for b in (self.start_btn, self.pause_btn, self.abort_btn, self.estop_btn):
             lv.addWidget(b)
-        self.start_btn.clicked.connect(self.start_scan)
+        self.start_btn.clicked.connect(self.request_start)
         self.pause_btn.clicked.connect(self.toggle_pause)
         self.abort_btn.clicked.connect(self.abort_scan)
         self.estop_btn.clicked.connect(self.emergency_stop)
-        QShortcut(QKeySequence(Qt.Key.Key_Escape), self, self.emergency_stop)
         QShortcut(QKeySequence("Ctrl+P"), self, self.toggle_pause)
         self.pause_btn.setToolTip("Lift the probe off and wait (Ctrl+P); again to resume")
         self.estop_btn.setToolTip("Stop every axis at once and retract (Esc)")
@@ -173,6 +180,12 @@ class MainWindow(QMainWindow):
         self.message = QLabel("")
         self.message.setWordWrap(True)
         lv.addWidget(self.message)
+        self.checked_btn = QPushButton("Subject checked — ready for next scan")
+        self.checked_btn.setToolTip("After an emergency stop, Start is offered again once the "
+                                    "subject has been checked")
+        self.checked_btn.clicked.connect(self.confirm_subject_checked)
+        self.checked_btn.hide()
+        lv.addWidget(self.checked_btn)
         self.summary = SummaryBox()
         self.summary.review.connect(self.open_review)
         lv.addWidget(self.summary)
@@ -221,7 +234,8 @@ class MainWindow(QMainWindow):
     def open_browser(self):
         from sarco_gui.gui.windows.session_browser import SessionBrowser  # noqa: PLC0415
 
-        browser = SessionBrowser(self.sessions_dir, operator=self.operator.text().strip())
+        browser = SessionBrowser(self.sessions_dir, operator=self.operator.text().strip(),
+                                 estop=self.estop)
         browser.show()
         self.review_windows.append(browser)
         return browser
@@ -231,7 +245,7 @@ class MainWindow(QMainWindow):
         from sarco_gui.gui.windows.review_window import ReviewWindow  # noqa: PLC0415
 
         try:
-            win = ReviewWindow(folder, operator=self.operator.text().strip())
+            win = ReviewWindow(folder, operator=self.operator.text().strip(), estop=self.estop)
         except SarcoError as exc:
             self.message.setText(f"Cannot review {folder}: {exc}")
             return None
@@ -241,15 +255,43 @@ class MainWindow(QMainWindow):
 
     def _set_buttons(self, running: bool) -> None:
         self.settings_btn.setEnabled(not running)
-        self.start_btn.setEnabled(not running)
+        self.start_btn.setEnabled(not running and not self._check_subject)
+        self.subject.setEnabled(not running)  # what the field shows is what the session saves
+        self.operator.setEnabled(not running)
+        self.estop.arm(running)
         self.pause_btn.setEnabled(running)
         self.abort_btn.setEnabled(running)
         self.estop_btn.setEnabled(True)  # always
 
     # --- commands -----------------------------------------------------------------------------
+    def request_start(self) -> QMessageBox | None:
+        """Start (the button): a scan without a pseudonym only once the operator has said so
+        (the question is not modal to the event loop; it is returned, and kept, for tests)."""
+        if self.subject.text().strip().lower() not in ("", "anonymous"):
+            self.start_scan()
+            return None
+        box = QMessageBox(QMessageBox.Icon.Question, "No subject pseudonym",
+                          "Scan without a subject pseudonym?",
+                          QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No, self)
+        box.setInformativeText("The session will be saved as “anonymous”.")
+        box.setDefaultButton(QMessageBox.StandardButton.No)
+        box.finished.connect(lambda _r: self._answered(box))
+        self.subject_question = box
+        box.open()
+        return box
+
+    def _answered(self, box: QMessageBox) -> None:
+        self.subject_question = None
+        if box.clickedButton() is box.button(QMessageBox.StandardButton.Yes):
+            self.start_scan()
+        box.deleteLater()
+
     def start_scan(self) -> None:
-        if self.launcher is not None and self.launcher.running():
+        """Start now, with the pseudonym as it is (``--autostart``: the operator has chosen)."""
+        if (self.launcher is not None and self.launcher.running()) or self._check_subject:
             return
+        if not self.subject.text().strip():
+            self.subject.setText("anonymous")  # the field shows what the session saves
         self.outcome = None
         self.model.reset(stage="Connecting to the devices …")
         self.summary.hide()
@@ -281,9 +323,16 @@ class MainWindow(QMainWindow):
             self.launcher.abort()
 
     def emergency_stop(self) -> None:
-        if self.launcher is not None:
-            self.launcher.emergency_stop()
-        self.message.setText("EMERGENCY STOP pressed")
+        if self.launcher is None or not self.launcher.running():
+            return
+        self.launcher.emergency_stop()
+        self.message.setText("Emergency stop: stopping every axis and retracting the probe …")
+
+    def confirm_subject_checked(self) -> None:
+        """The operator has checked the subject after an emergency stop: Start again."""
+        self._check_subject = False
+        self.checked_btn.hide()
+        self._set_buttons(running=False)  # offered only once the scan has ended
 
     # --- records (GUI thread) -----------------------------------------------------------------
     def on_record(self, rec: R.Record) -> None:
@@ -298,6 +347,8 @@ class MainWindow(QMainWindow):
 
     def _closed(self, rec: R.SessionClosed) -> None:
         self.outcome = (rec.state, rec.reason)
+        self._check_subject = rec.state == Outcome.EMERGENCY_STOP
+        self.checked_btn.setVisible(self._check_subject)
         self._set_buttons(running=False)
         where = self.launcher.folder if self.launcher else None
         if where is None:
@@ -360,4 +411,5 @@ class MainWindow(QMainWindow):
         if self.launcher is not None and self.launcher.running():
             self.launcher.abort()
             self.launcher.wait(30)
+        self.estop.arm(False)
         super().closeEvent(event)

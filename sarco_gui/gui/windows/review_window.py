@@ -38,6 +38,7 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, UltrasoundPanel
+from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.gui.widgets.measure import MeasureViewBox, measurement_table
 from sarco_gui.store.catalog import SessionData
 from sarco_gui.store.measurements import SITES, Measurement, MeasurementBook
@@ -49,8 +50,10 @@ __all__ = ["ReviewWindow"]
 class ReviewWindow(QMainWindow):
     frame_shown = Signal(int)
 
-    def __init__(self, folder: str | Path, operator: str = "") -> None:
+    def __init__(self, folder: str | Path, operator: str = "",
+                 estop: EmergencyStop | None = None) -> None:
         super().__init__()
+        self.estop = estop  # the scanning window's: this window may hide it during a scan
         self.model = ScanView.from_session(folder)
         self.data: SessionData = self.model.session
         self.book = MeasurementBook(self.data.folder, operator or "anonymous")
@@ -86,6 +89,11 @@ class ReviewWindow(QMainWindow):
             f"<b>{meta.get('state', '?')}</b> · {self.data.n_frames} frames"
             + (f" · simulated {sim.get('phantom', '')}" if sim else ""))
         head.setTextFormat(Qt.TextFormat.RichText)
+        top = QHBoxLayout()
+        top.addWidget(head, 1)
+        if self.estop is not None:
+            self.estop_btn = EmergencyStopButton(self.estop)
+            top.addWidget(self.estop_btn)
         split = QSplitter(Qt.Orientation.Horizontal)
         for w in (self._frame_panel(), self._session_panels(), self._measure_side(operator)):
             split.addWidget(w)
@@ -93,7 +101,7 @@ class ReviewWindow(QMainWindow):
         self._shortcuts()
         body = QWidget()
         bv = QVBoxLayout(body)
-        bv.addWidget(head)
+        bv.addLayout(top)
         bv.addWidget(split, 1)
         self.setCentralWidget(body)
         self._update_buttons()
@@ -395,6 +403,7 @@ class ReviewWindow(QMainWindow):
     def open_statistics(self):
         from sarco_gui.gui.windows.statistics_window import StatisticsWindow  # noqa: PLC0415
 
-        self._stats = StatisticsWindow(self.book.all(), self.data.folder, parent=self)
+        self._stats = StatisticsWindow(self.book.all(), self.data.folder, parent=self,
+                                       estop=self.estop)
         self._stats.show()
         return self._stats

@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui.errors import SarcoError
+from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.store.catalog import list_sessions
 from sarco_gui.vocabulary import Outcome
 
@@ -34,9 +35,11 @@ STATE_COLOURS = {Outcome.DONE: "#2e7d32", Outcome.ABORTED: "#ef6c00", Outcome.FA
 
 
 class SessionBrowser(QMainWindow):
-    def __init__(self, root: Path, operator: str = "", parent: QWidget | None = None) -> None:
+    def __init__(self, root: Path, operator: str = "", parent: QWidget | None = None,
+                 estop: EmergencyStop | None = None) -> None:
         super().__init__(parent)
         self.root, self.operator = Path(root), operator
+        self.estop = estop  # the scanning window's: this window may hide it during a scan
         self.reviews: list = []
         self.setWindowTitle("Sessions")
         self.resize(980, 560)
@@ -62,7 +65,14 @@ class SessionBrowser(QMainWindow):
         row.addWidget(self.open_btn)
         body = QWidget()
         v = QVBoxLayout(body)
-        v.addWidget(self.where)
+        if estop is not None:
+            top = QHBoxLayout()
+            top.addWidget(self.where, 1)
+            self.estop_btn = EmergencyStopButton(estop)
+            top.addWidget(self.estop_btn)
+            v.addLayout(top)
+        else:
+            v.addWidget(self.where)
         v.addWidget(self.table, 1)
         v.addLayout(row)
         self.setCentralWidget(body)
@@ -106,7 +116,7 @@ class SessionBrowser(QMainWindow):
 
         s = self.sessions[row]
         try:
-            win = ReviewWindow(s.folder, operator=self.operator)
+            win = ReviewWindow(s.folder, operator=self.operator, estop=self.estop)
         except SarcoError as exc:
             self.statusBar().showMessage(f"Cannot open {s.folder.name}: {exc}")
             return None

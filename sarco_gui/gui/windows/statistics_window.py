@@ -19,6 +19,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.store.statistics import export_statistics_csv, site_statistics
 
 __all__ = ["StatisticsWindow"]
@@ -31,7 +32,8 @@ def _fmt(v) -> str:
 
 
 class StatisticsWindow(QMainWindow):
-    def __init__(self, measurements, folder: Path, parent: QWidget | None = None) -> None:
+    def __init__(self, measurements, folder: Path, parent: QWidget | None = None,
+                 estop: EmergencyStop | None = None) -> None:
         super().__init__(parent)
         self.folder = Path(folder)
         self.rows = site_statistics(list(measurements))
@@ -65,6 +67,9 @@ class StatisticsWindow(QMainWindow):
         self.export_btn.clicked.connect(self._export_clicked)
         self.export_btn.setEnabled(bool(self.rows))
         row = QHBoxLayout()
+        if estop is not None:  # the scanning window's: this window may hide it during a scan
+            self.estop_btn = EmergencyStopButton(estop)
+            row.addWidget(self.estop_btn)
         row.addStretch(1)
         row.addWidget(self.export_btn)
         body = QWidget()
