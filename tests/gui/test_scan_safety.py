@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QApplication, QMessageBox
+from PySide6.QtWidgets import QApplication, QDialog, QMessageBox
 
 from sarco_gui import records as R
 from sarco_gui.app import parse_gui_args
@@ -29,7 +29,7 @@ def _bring_to_front(qtbot, w) -> None:
 
 # --- item: the emergency stop from every window -----------------------------------------------
 @pytest.mark.parametrize("how", ["review-esc", "review-button", "browser-esc",
-                                 "browser-button", "statistics-esc"])
+                                 "browser-button", "statistics-esc", "dialog-esc"])
 def test_the_emergency_stop_works_from_the_windows_open_during_a_scan(qtbot, tmp_path,
                                                                       scanned_session, how):
     """"Review sessions …" stays enabled during a scan: with a window it opens in front, Esc
@@ -46,10 +46,13 @@ def test_the_emergency_stop_works_from_the_windows_open_during_a_scan(qtbot, tmp
     review = browser.reviews[-1]
     qtbot.addWidget(review)
     front = {"review": review, "browser": browser}.get(how.split("-")[0])
-    if front is None:
+    if how.startswith("statistics"):
         qtbot.mouseClick(review.stats_btn, LEFT)
         front = review._stats
         qtbot.addWidget(front)
+    elif how.startswith("dialog"):  # Esc would close a dialog: during a scan it stops first
+        front = QDialog(review)
+        front.open()
     qtbot.waitExposed(front)
     qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
     _bring_to_front(qtbot, front)
@@ -65,6 +68,9 @@ def test_the_emergency_stop_works_from_the_windows_open_during_a_scan(qtbot, tmp
     # between scans the buttons are off and Esc is the windows' own again
     assert not review.estop_btn.isEnabled() and not browser.estop_btn.isEnabled()
     assert not win.estop.armed
+    if how.startswith("dialog"):
+        qtbot.keyClick(front, Qt.Key.Key_Escape)
+        assert not front.isVisible()  # between scans Esc closes it again
 
 
 def test_between_scans_esc_is_left_to_the_windows(qtbot, tmp_path):
