@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.store.statistics import export_statistics_csv, site_statistics
 
 __all__ = ["StatisticsWindow"]
@@ -33,7 +34,8 @@ def _fmt(v) -> str:
 
 
 class StatisticsWindow(QMainWindow):
-    def __init__(self, measurements, folder: Path, parent: QWidget | None = None) -> None:
+    def __init__(self, measurements, folder: Path, parent: QWidget | None = None,
+                 estop: EmergencyStop | None = None) -> None:
         super().__init__(parent)
         self.folder = Path(folder)
         self.rows = site_statistics(list(measurements))
@@ -71,6 +73,9 @@ class StatisticsWindow(QMainWindow):
         self.close_btn.clicked.connect(self.close)
         QShortcut(QKeySequence(Qt.Key.Key_Escape), self, self.close)
         row = QHBoxLayout()
+        if estop is not None:  # the scanning window's: this window may hide it during a scan
+            self.estop_btn = EmergencyStopButton(estop)
+            row.addWidget(self.estop_btn)
         row.addStretch(1)
         row.addWidget(self.export_btn)
         row.addWidget(self.close_btn)
