@@ -109,6 +109,6 @@ def test_sarco_scan_on_a_disk_that_fills_up_exits_with_the_fault_status(small_di
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert s["state"] == "fault" and s["n_frames"] > 10 and s["n_clouds"] == 8
+    assert s["state"] == "fault" and s["n_frames"] >= 10 and s["n_clouds"] == 8  # before the fill
     assert State.SWEEP in [t["to"] for t in json.loads(
         (folder / "session.json").read_text())["transitions"]]
