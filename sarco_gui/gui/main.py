@@ -11,6 +11,7 @@ from pathlib import Path
 from PySide6.QtCore import QCoreApplication, Qt, QTimer
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication, QMessageBox
+from pyqtgraph.util.garbage_collector import GarbageCollector
 
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config, load_config
@@ -43,6 +44,22 @@ def log_uncaught_exceptions() -> None:
     sys.excepthook = hook
 
 
+class GuiThreadCollector(GarbageCollector):
+    """Python's cyclic garbage collector run only in the GUI thread, on a timer (pyqtgraph's
+    recipe). Left automatic, a collection runs in whichever thread allocates when a threshold
+    is crossed — here the scan launcher's pipe reader — and destroys the Qt objects in the
+    cycles it frees there: ``~QObject`` then waits for a Qt lock the GUI thread holds while
+    that thread waits for the GIL (a deadlock, seen with py-spy on a pytest worker)."""
+
+    def __init__(self, interval_s: float = 0.25) -> None:
+        super().__init__(interval=interval_s)
+
+    def stop(self) -> None:
+        """Automatic collection again (after the event loop has ended)."""
+        self.timer.stop()
+        gc.enable()
+
+
 def main(argv: list[str] | None = None) -> int:
     multiprocessing.freeze_support()  # the scan runs in a child process (also when frozen)
     opts = parse_gui_args(sys.argv[1:] if argv is None else argv)
@@ -69,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     win = MainWindow(config, opts, settings)
     freeze_startup_objects()
+    collector = GuiThreadCollector()
     win.show()
     if opts.review is not None:
         win.open_review(opts.review)
@@ -87,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     elif opts.quit_when_done or opts.screenshot:
         QTimer.singleShot(300, finish)
     rc = app.exec()
+    collector.stop()
     if opts.autostart and opts.quit_when_done:
         return 0 if win.outcome and win.outcome[0] == Outcome.DONE else 1
     return rc
