@@ -59,6 +59,15 @@ class Outcome(StrEnum):
         return self.value.replace("-", " ").capitalize()
 
 
+def session_state_label(state: str) -> str:
+    """How a session's state reads to an operator: an outcome's label ("Emergency stop"), or
+    the catalog's own words capitalised ("Recording", "Interrupted", "Unreadable")."""
+    try:
+        return Outcome(state).label
+    except ValueError:
+        return str(state).replace("-", " ").capitalize()
+
+
 _STATE_LABELS = {State.MOVE_TO_SCAN_PLANE: "Move to scan plane",
                  State.CALIBRATE_FORCE: "Force calibration", State.RETURN_HOME: "Return home",
                  State.EMERGENCY_STOP: "Emergency stop"}  # the others read as they are

@@ -8,10 +8,10 @@ import multiprocessing
 import sys
 from pathlib import Path
 
+from pyqtgraph.util.garbage_collector import GarbageCollector
 from PySide6.QtCore import QCoreApplication, Qt, QTimer
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication, QMessageBox
-from pyqtgraph.util.garbage_collector import GarbageCollector
 
 from sarco_gui.app import parse_gui_args
 from sarco_gui.config import Config, load_config

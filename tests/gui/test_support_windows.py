@@ -15,13 +15,14 @@ import pytest
 pytest.importorskip("PySide6")
 
 from PySide6.QtCore import Qt  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
+from PySide6.QtWidgets import QApplication, QLabel  # noqa: E402
 
 from sarco_gui import __version__  # noqa: E402
 from sarco_gui import records as R  # noqa: E402
 from sarco_gui.app import parse_gui_args  # noqa: E402
 from sarco_gui.config import Config  # noqa: E402
 from sarco_gui.gui.windows.main_window import MainWindow  # noqa: E402
+from sarco_gui.gui.windows.review_window import ReviewWindow  # noqa: E402
 from sarco_gui.gui.windows.session_browser import COLUMNS, SessionBrowser  # noqa: E402
 from sarco_gui.store.session import SessionWriter  # noqa: E402
 from tests.conftest import fast_twin  # noqa: E402
@@ -233,10 +234,14 @@ def test_browser_says_recording_while_a_writer_is_open(qtbot, tmp_path):
     browser = SessionBrowser(tmp_path)
     qtbot.addWidget(browser)
     try:
-        assert _browser_state(browser) == "recording"
+        assert _browser_state(browser) == "Recording"
+        review = ReviewWindow(folder)  # the review window's header says so too (not "running")
+        qtbot.addWidget(review)
+        head = " ".join(w.text() for w in review.findChildren(QLabel))
+        assert "<b>Recording</b>" in head and "running" not in head
     finally:
         writer(R.SessionClosed(2.0, "done", "scan complete"))
-    assert _browser_state(browser) == "done"
+    assert _browser_state(browser) == "Done"
 
 
 _WRITER = """
@@ -259,12 +264,12 @@ def test_browser_says_interrupted_once_the_writer_is_killed(qtbot, tmp_path):
     qtbot.addWidget(browser)
     try:
         assert p.stdout.readline().strip() == "open"
-        assert _browser_state(browser) == "recording"
+        assert _browser_state(browser) == "Recording"
     finally:
         os.kill(p.pid, signal.SIGKILL)
         p.wait(30)
         p.stdout.close()
-    qtbot.waitUntil(lambda: _browser_state(browser) == "interrupted", timeout=5000)
+    qtbot.waitUntil(lambda: _browser_state(browser) == "Interrupted", timeout=5000)
 
 
 def test_the_app_writes_its_log_file(tmp_path):

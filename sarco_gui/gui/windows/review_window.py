@@ -49,7 +49,7 @@ from PySide6.QtWidgets import (
 from sarco_gui.gui.panels import CloudPanel, ScanPlanePanel, TelemetryPanel, UltrasoundPanel
 from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.gui.widgets.measure import MeasureViewBox, measurement_table
-from sarco_gui.store.catalog import SessionData
+from sarco_gui.store.catalog import SessionData, live_state
 from sarco_gui.store.measurements import (
     GUIDE_OFFSETS_MM,
     SITES,
@@ -59,6 +59,7 @@ from sarco_gui.store.measurements import (
     next_site,
 )
 from sarco_gui.view import ScanView
+from sarco_gui.vocabulary import session_state_label
 
 __all__ = ["ReviewWindow"]
 
@@ -116,7 +117,8 @@ class ReviewWindow(QMainWindow):
         head = QLabel(
             f"<b>{meta.get('subject', '?')}</b> · operator {meta.get('operator') or '—'} · "
             f"{meta.get('started_at', '')[:19].replace('T', ' ')} · state "
-            f"<b>{meta.get('state', '?')}</b> · {self.data.n_frames} frames"
+            f"<b>{session_state_label(live_state(self.data.folder, meta.get('state', '?')))}"
+            f"</b> · {self.data.n_frames} frames"
             + (f" · simulated {sim.get('phantom', '')}" if sim else ""))
         head.setTextFormat(Qt.TextFormat.RichText)
         top = QHBoxLayout()

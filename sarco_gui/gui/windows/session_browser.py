@@ -23,7 +23,7 @@ from PySide6.QtWidgets import (
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.store.catalog import list_sessions
-from sarco_gui.vocabulary import Outcome
+from sarco_gui.vocabulary import Outcome, session_state_label
 
 __all__ = ["SessionBrowser"]
 
@@ -90,7 +90,8 @@ class SessionBrowser(QMainWindow):
         self.where.setText(f"{len(self.sessions)} sessions in {self.root}")
         self.table.setRowCount(len(self.sessions))
         for i, s in enumerate(self.sessions):
-            cells = (s.started_at[:19].replace("T", " "), s.subject, s.operator or "—", s.state,
+            cells = (s.started_at[:19].replace("T", " "), s.subject, s.operator or "—",
+                     session_state_label(s.state),
                      str(s.n_frames), s.phantom or "—", s.folder.name)
             for j, text in enumerate(cells):
                 item = QTableWidgetItem(text)
