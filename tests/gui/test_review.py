@@ -190,7 +190,7 @@ def test_session_browser_lists_and_opens(qtbot, session):
     browser.refresh()
     assert browser.table.rowCount() == 2
     texts = {browser.table.item(r, 3).text() for r in range(2)}
-    assert texts == {"done", "unreadable"}
+    assert texts == {"Done", "Unreadable"}
     row = next(r for r in range(2) if browser.table.item(r, 1).text() == "subj")
     assert browser.table.item(row, 2).text() == "op A"
     assert int(browser.table.item(row, 4).text()) > 20
