@@ -54,7 +54,10 @@ def test_the_emergency_stop_works_from_the_windows_open_during_a_scan(qtbot, tmp
         front = QDialog(review)
         front.open()
     qtbot.waitExposed(front)
-    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=300_000)
+    # one case stops the sweep itself; the others stop the scan as soon as it moves (the same
+    # stop, and the test is not spent waiting for the sweep)
+    stage = State.SWEEP if how == "review-esc" else State.CAPTURE
+    qtbot.waitUntil(lambda: _engine_in(win, stage), timeout=300_000)
     _bring_to_front(qtbot, front)
     with qtbot.waitSignal(win.scan_finished, timeout=120_000) as sig:
         if how.endswith("esc"):
