@@ -154,8 +154,9 @@ class ScanConfig:
     # each stream's own limit is 3 sample periods + serial_latency_s + serial_stall_s
     serial_latency_s: float = 0.016  # bytes a USB-serial adapter holds back (FTDI's latency
     # timer: 16 ms by default); data older than 3 samples + this: the axes wait in contact
-    serial_stall_s: float = 0.5  # the longest delivery stall of a sound serial line: USB-serial
-    # adapters 50–100 ms; Linux's tty receive work on a loaded PC: up to 0.4 s measured
+    serial_stall_s: float = 1.0  # the longest delivery stall of a sound serial line: USB-serial
+    # adapters 50–100 ms; Linux's tty receive work on a loaded PC: over 0.5 s measured. Safe to
+    # wait this long: in contact the axes are held still from 3 samples + serial_latency_s on
     approach_standoff_mm: float = 6.0  # start the approach this far outside the fitted arc
     approach_speed_mm_s: float = 3.0
     contact_threshold_n: float = 0.4

@@ -53,8 +53,9 @@ class MotionController:
     reply_timeout_s : float
         Wall-clock wait for a reply before one retry and then :class:`DeviceError`. A reply
         takes about a millisecond on an idle serial line, but a loaded host's tty layer can
-        hold received bytes back for 0.2 s (``docs/devices.md``), so a lost line is known
-        within 0.6 s.
+        hold received bytes back for over 0.5 s in each direction (``docs/devices.md``), so a
+        lost line is known within 2 s (the axes stop by themselves 100 ms after the last
+        velocity set-point).
 
     Each status line is kept (:meth:`trail`) with the host time it was *taken*: its device
     time (``t_ms``) mapped onto the host clock (:class:`~sarco_gui.core.timesync.ClockMap`),
@@ -66,7 +67,7 @@ class MotionController:
 
     def __init__(self, transport: Transport, now: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 reply_timeout_s: float = 0.5, trail: int = 1024) -> None:
+                 reply_timeout_s: float = 1.0, trail: int = 1024) -> None:
         self.transport = transport
         self.now = now
         self.sleep = sleep
