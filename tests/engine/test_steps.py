@@ -480,12 +480,12 @@ def _reader_that_stalls_with_the_host(devs):
 
 
 def test_a_stalled_host_is_not_a_silent_device(tmp_path):
-    """A loaded PC stops the scan's process for 1.2 s mid-sweep, twice the force stream's
-    limit: the streams' ages say 1.2 s, but the devices were not silent while the host could
+    """A loaded PC stops the scan's process for 2.5 s mid-sweep, over twice the force stream's
+    limit: the streams' ages say 2.5 s, but the devices were not silent while the host could
     look (the old watchdog faulted)."""
     devs = instant_devices()
     stall_for = _reader_that_stalls_with_the_host(devs)
-    stall = when(in_sweep_after(3.0), lambda r: stall_for(1.2))
+    stall = when(in_sweep_after(3.0), lambda r: stall_for(2.5))
     run = Run(tmp_path / "s", devs=devs, subscribers=(stall,))
     assert stall.done and run.engine.outcome[0] == Outcome.DONE, run.engine.outcome
     assert run.engine.ctx.control.streams.stalls >= 1

@@ -46,6 +46,8 @@ class FaultInjector:
             self.world.inject(self.fault, shift_mm=(0.0, 2.5))  # a clear jump, below the hard limit
         elif self.fault == "force-spike":
             self.world.inject(self.fault, newtons=15.0, duration_s=0.03)
+        elif self.fault == "force-dropout":  # longer than the watchdog's limit (about 1 s):
+            self.world.inject(self.fault, duration_s=3.0)  # a shorter one is only a hold
         else:
             self.world.inject(self.fault)
 
