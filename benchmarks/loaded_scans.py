@@ -3,6 +3,7 @@
     python benchmarks/loaded_scans.py                    # 10 scans at --speed 4, 3 at --speed 1
     python benchmarks/loaded_scans.py --fast 2 --real 0  # a quick look
     python benchmarks/loaded_scans.py --hogs 0           # the same on an idle machine
+    python benchmarks/loaded_scans.py --quick            # one short scan (θ −10…0°) at 4×
 
 Each scan is the app itself (``sarco-gui --sim --autostart --quit-when-done``, the faithful
 pty twin, the bean-curd phantom) while ``--hogs`` other processes (default: one per core) keep
@@ -41,10 +42,12 @@ def _gui_command() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "sarco_gui.gui.main"]
 
 
-def one_scan(speed: str, folder: Path, i: int, timeout_s: float) -> dict:
+def one_scan(speed: str, folder: Path, i: int, timeout_s: float,
+             config: Path | None = None) -> dict:
     env = dict(os.environ, QT_QPA_PLATFORM=os.environ.get("QT_QPA_PLATFORM", "offscreen"))
     cmd = [*_gui_command(), "--sim", "--autostart", "--quit-when-done", "--speed", speed,
-           "--sessions-dir", str(folder), "--subject", f"load-{i:02d}", "--operator", "bench"]
+           "--sessions-dir", str(folder), "--subject", f"load-{i:02d}", "--operator", "bench",
+           *(["--config", str(config)] if config else [])]
     t0 = time.monotonic()
     try:
         rc = subprocess.run(cmd, env=env, capture_output=True, text=True,
@@ -70,10 +73,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--real", type=int, default=3, help="scans at --speed 1 (default 3)")
     ap.add_argument("--hogs", type=int, default=os.cpu_count() or 2,
                     help="busy processes beside the scans (default: one per core)")
+    ap.add_argument("--quick", action="store_true",
+                    help="one scan at --speed 4 over θ −10…0° (the test suite's smoke run)")
     Targets.add_arguments(ap)
     args = ap.parse_args(argv)
     target = Targets()
     root = Path(tempfile.mkdtemp(prefix="sarco-loaded-"))
+    config = None
+    if args.quick:
+        args.fast, args.real = 1, 0
+        config = root / "short.toml"
+        config.write_text("[scan]\ntheta_start_deg = -10.0\ntheta_end_deg = 0.0\n")
     hogs = _hogs(args.hogs)
     results = []
     try:
@@ -82,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         for i, (speed, timeout_s) in enumerate(plan):
             folder = root / f"scan-{i:02d}"
             folder.mkdir()
-            r = one_scan(speed, folder, i, timeout_s)
+            r = one_scan(speed, folder, i, timeout_s, config)
             r["speed"] = speed
             results.append(r)
             others = [w for w in r["warnings"] if DROPPED not in w]
