@@ -13,6 +13,8 @@ import threading
 from collections import deque
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from sarco_gui import records as R
 from sarco_gui.core.force_control import RadialForceController
 from sarco_gui.engine.stops import Stopped
@@ -235,6 +237,20 @@ class Control:
                 raise DeviceError(f"{stage}: axes still moving after {timeout_s:g} s",
                                   device=DeviceKind.MOTION)
 
+    def mean_force(self, window_s: float) -> np.ndarray:
+        """Mean raw force of the readings *taken* in the last ``window_s``, waiting (ticking,
+        watching the streams) for them if a loaded host has not read them yet."""
+        ctx, force = self.ctx, self.ctx.devs.force
+        t1 = ctx.now()
+        while True:
+            trail = force.trail(t1 - window_s)
+            if trail and trail[-1][0] >= t1 - 2 * force.stream_period_s:
+                return np.mean([w.force for t, w in trail if t <= t1], axis=0)
+            ctx.devs.sleep(ctx.cfg.scan.control_period_s)
+            self.tick(checks=False)
+            self.watch_streams(in_contact=False)
+            ctx.check()
+
     # --- leaving the skin ----------------------------------------------------------------------
     def lift_off(self) -> None:
         """Stop every axis and back r off by ``lift_off_mm`` (a pause)."""
@@ -262,8 +278,8 @@ class Control:
                 and not st.flag("homed")):  # stopped before homing ended: r never moved in
             return True  # (and a controller refuses every move until it is homed)
         try:
-            if after_estop or (st is not None and not st.flag("enabled")):
-                reenable()
+            if after_estop or (st is not None and (not st.flag("enabled") or st.flag("fault"))):
+                reenable()  # (a faulted controller, e.g. HOST_LOST, moves only once reset)
             try:
                 m.velocity(theta=0.0, psi=0.0, r=0.0)
             except DeviceError as exc:  # the drives were stopped after the status we read

@@ -65,7 +65,7 @@ class CalibrateForce(Step):
             m.move(psi=psi)
             wait(20, "calibrating the force sensor", 0.05)
             ctx.devs.sleep(0.15)  # the sensor's filter settles
-            forces.append(ctx.devs.force.mean_force(0.1))
+            forces.append(ctx.control.mean_force(0.1))
             st = m.status
             angles.append(st.theta_deg + st.psi_deg)
         m.move(psi=0.0)
