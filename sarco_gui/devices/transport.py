@@ -68,7 +68,7 @@ class SerialTransport:
         """Open the port and start delivering received bytes to ``on_data`` (reader thread)."""
         try:
             self._ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.02,
-                                              write_timeout=0.5, exclusive=True)
+                                              write_timeout=1.0, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise DeviceError(f"cannot open serial port {self.port}: {exc}") from None
         self._on_data, self._on_lost = on_data, on_lost
