@@ -277,13 +277,24 @@ def cmd_scan(args: argparse.Namespace) -> int:
     from sarco_gui.devices.factory import open_devices  # noqa: PLC0415
     from sarco_gui.devices.sim.faults import FaultInjector  # noqa: PLC0415
     from sarco_gui.runner import reuse_fit, run_scan  # noqa: PLC0415
+    from sarco_gui.store.folders import check_folder  # noqa: PLC0415
     from sarco_gui.store.summary import format_summary, summarize  # noqa: PLC0415
 
     cfg, speed = _config_and_devices(args)
     if args.mode:
         cfg = _replace(cfg, scan=_replace(cfg.scan, mode=args.mode))
-    if args.out.exists() and any(args.out.iterdir()):
+    usable = check_folder(args.out, what="the session", fix="choose another --out folder")
+    if not usable.ok:  # before anything opens: one line, exit 2 (not a fault mid-scan)
+        raise _UsageError(usable.error)
+    try:
+        leftovers = any(args.out.iterdir())
+    except OSError as exc:
+        raise _UsageError(f"{args.out}: cannot list the session folder "
+                          f"({exc.strerror or exc}); choose another --out folder") from None
+    if leftovers:
         raise _UsageError(f"{args.out}: the session folder exists and is not empty")
+    if usable.warning:
+        print(f"sarco: warning: {usable.warning}", file=sys.stderr)
     if args.fault and not cfg.devices.any_simulated:
         raise _UsageError("--fault needs the simulated device (--sim)")
     procedure = reuse_fit(args.reuse_fit, cfg) if args.reuse_fit else None

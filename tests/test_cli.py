@@ -120,3 +120,15 @@ def test_console_script_is_installed(table1_csv):
     r = subprocess.run([str(exe), "fit", str(f) + ".missing"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_scan_into_a_folder_that_cannot_be_written_is_one_line_and_exit_2(tmp_path, capsys):
+    """Before: the writer's NotADirectoryError became 'internal error' (exit 70) after the
+    devices had opened."""
+    (tmp_path / "file.txt").write_text("not a folder")
+    for out in (tmp_path / "file.txt" / "sessions", tmp_path / "file.txt"):
+        rc, stdout, err = run(["scan", "--out", out], capsys)
+        assert rc == 2 and stdout == "", err
+        assert err.count("\n") == 1 and "Traceback" not in err
+        assert err.startswith(f"sarco: error: cannot save the session in {out}: ")
+        assert err.rstrip().endswith("choose another --out folder")

@@ -11,11 +11,12 @@ from PySide6.QtCore import QCoreApplication, Qt, QTimer
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication, QMessageBox
 
-from sarco_gui.app import parse_gui_args
+from sarco_gui.app import parse_gui_args, resolve_sessions_dir
 from sarco_gui.config import Config, load_config
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
 from sarco_gui.settings import default_settings_path, load_settings
+from sarco_gui.store.folders import check_folder
 from sarco_gui.vocabulary import Outcome
 
 SETTLE_MS = 500  # from the end of a scan to its screenshot: three redraw ticks and a GL frame
@@ -48,6 +49,12 @@ def main(argv: list[str] | None = None) -> int:
         if not opts.quit_when_done and app.platformName() != "offscreen":  # someone to read it
             QMessageBox.critical(None, "sarco_gui: configuration", str(exc))
         return 2
+    if opts.autostart and opts.quit_when_done:  # unattended: nobody to answer a dialog
+        usable = check_folder(resolve_sessions_dir(opts, settings.sessions_dir),
+                              fix="choose another one with --sessions-dir DIR")
+        if not usable.ok:
+            print(f"sarco-gui: error: {usable.error}", file=sys.stderr)
+            return 2
     win = MainWindow(config, opts, settings)
     freeze_startup_objects()
     win.show()
@@ -61,6 +68,15 @@ def main(argv: list[str] | None = None) -> int:
         if opts.quit_when_done:
             app.quit()
 
+    refused: list[str] = []
+    if opts.autostart and opts.quit_when_done:  # the folder went bad after the check above
+
+        def refuse(problem: str) -> None:
+            refused.append(problem)
+            print(f"sarco-gui: error: {problem}", file=sys.stderr)
+            app.quit()
+
+        win.start_refused.connect(refuse)
     if opts.autostart:
         # after the last record: the panels' last redraw and the 3D view's repaint first
         win.scan_finished.connect(lambda _state: QTimer.singleShot(SETTLE_MS, finish))
@@ -68,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     elif opts.quit_when_done or opts.screenshot:
         QTimer.singleShot(300, finish)
     rc = app.exec()
+    if refused:
+        return 2
     if opts.autostart and opts.quit_when_done:
         return 0 if win.outcome and win.outcome[0] == Outcome.DONE else 1
     return rc

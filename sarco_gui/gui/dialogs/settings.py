@@ -23,6 +23,7 @@ from PySide6.QtWidgets import (
 from sarco_gui.config import Config, with_overrides
 from sarco_gui.devices.sim.phantoms import MODELS
 from sarco_gui.errors import ConfigError
+from sarco_gui.store.folders import check_folder
 
 __all__ = ["SettingsDialog", "parse_angles"]
 
@@ -57,6 +58,7 @@ class SettingsDialog(QDialog):
         self.base = config
         self.result_config: Config | None = None
         self.result_sessions_dir: Path = sessions_dir
+        self.result_warning: str | None = None  # the chosen folder is nearly full
         sc = config.scan
         form = QFormLayout()
         self.force = QDoubleSpinBox(suffix=" N", decimals=2, singleStep=0.1)
@@ -132,5 +134,11 @@ class SettingsDialog(QDialog):
         except ConfigError as exc:
             self.error.setText(str(exc))
             return
-        self.result_sessions_dir = Path(self.sessions.text().strip()).expanduser()
+        folder = Path(self.sessions.text().strip()).expanduser()
+        usable = check_folder(folder, fix="choose another sessions folder")
+        if not usable.ok:  # never saved: the next launch would start with it
+            self.error.setText(usable.error)
+            return
+        self.result_sessions_dir = folder
+        self.result_warning = usable.warning
         super().accept()

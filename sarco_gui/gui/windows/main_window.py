@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QMainWindow,
+    QMessageBox,
     QPushButton,
     QSplitter,
     QVBoxLayout,
@@ -39,6 +40,7 @@ from sarco_gui.gui.widgets.device_lights import DeviceLights
 from sarco_gui.gui.widgets.status import StatusPanel, SummaryBox, set_text
 from sarco_gui.runner import ScanLauncher
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
+from sarco_gui.store.folders import check_folder
 from sarco_gui.view import ScanView, Topic, Versions
 from sarco_gui.vocabulary import State
 
@@ -72,10 +74,12 @@ HEARTBEAT_MS = 250  # the scan pauses if the window is silent for scan.window_ti
 _STATUS_RECORDS = (R.StateChanged, R.SessionStarted, R.WarningRecord, R.FaultRecord,
                    R.SessionClosed)
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
+FOLDER_FIX = "choose another one in Settings … or start sarco-gui with --sessions-dir DIR"
 
 
 class MainWindow(QMainWindow):
     scan_finished = Signal(str)
+    start_refused = Signal(str)  # Start found no usable sessions folder: what is wrong
 
     def __init__(self, config: Config, options: GuiOptions,
                  settings: UserSettings | None = None) -> None:
@@ -104,6 +108,8 @@ class MainWindow(QMainWindow):
         self._alive = QTimer(self)  # tells the scan process that this window still answers
         self._alive.timeout.connect(self._heartbeat)
         self._alive.start(HEARTBEAT_MS)
+        self.folder_dialog: QMessageBox | None = None
+        QTimer.singleShot(0, self.check_sessions_dir)  # at launch, once the window is up
 
     @property
     def state(self) -> State:
@@ -246,9 +252,45 @@ class MainWindow(QMainWindow):
         self.abort_btn.setEnabled(running)
         self.estop_btn.setEnabled(True)  # always
 
+    # --- the sessions folder -----------------------------------------------------------------
+    def check_sessions_dir(self) -> bool:
+        """Whether sessions can be saved in the sessions folder (at launch and at Start). If
+        not: a dialog that says what is wrong and how to fix it (an unattended run only gets
+        the message line: nobody would close a dialog)."""
+        chk = check_folder(self.sessions_dir, fix=FOLDER_FIX)
+        if chk.ok:
+            if chk.warning:
+                self.message.setText(chk.warning)
+            return True
+        self._folder_unusable(chk.error)
+        return False
+
+    def _folder_unusable(self, problem: str) -> None:
+        self.statusBar().showMessage(f"Sessions cannot be saved in {self.sessions_dir}")
+        self.message.setText(problem)
+        if self.options.quit_when_done:
+            return
+        box = self.folder_dialog
+        if box is None:
+            box = QMessageBox(QMessageBox.Icon.Warning, "Sessions folder", "",
+                              QMessageBox.StandardButton.Close, self)
+            box.addButton("Settings …", QMessageBox.ButtonRole.ActionRole).clicked.connect(
+                self.open_settings)
+            self.folder_dialog = box
+        box.setText("Sessions cannot be saved in this folder, so no scan can start.")
+        box.setInformativeText(problem)
+        box.open()  # not exec(): the window (and its e-stop) keeps answering
+
+    def _refuse_start(self, problem: str) -> None:
+        self._folder_unusable(problem)
+        self.start_refused.emit(problem)
+
     # --- commands -----------------------------------------------------------------------------
     def start_scan(self) -> None:
         if self.launcher is not None and self.launcher.running():
+            return
+        if not self.check_sessions_dir():  # no scan, not even a session folder
+            self.start_refused.emit(self.message.text())
             return
         self.outcome = None
         self.model.reset(stage="Connecting to the devices …")
@@ -259,7 +301,13 @@ class MainWindow(QMainWindow):
                                      subject=self.subject.text().strip() or "anonymous",
                                      operator=self.operator.text().strip(),
                                      subscribers=[self.bridge], phantom=self.options.phantom)
-        self.launcher.start()
+        try:
+            self.launcher.start()  # creates the session's folder
+        except OSError as exc:  # the folder went away, or filled up, since the check
+            self.launcher = None
+            self._refuse_start(f"cannot save sessions in {self.sessions_dir}: "
+                               f"{exc.strerror or exc}; {FOLDER_FIX}")
+            return
         self._set_buttons(running=True)
         self.pause_btn.setText("Pause")
         self._show_status()
