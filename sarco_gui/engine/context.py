@@ -57,6 +57,10 @@ class StepContext:
         self._state = state
         self.data = RunData()
         self.control = Control(self)
+        self.fraction = 0.0  # of the whole run, as last reported: it never goes back
+        self._step_expected_s = 0.0  # the running step's expected duration …
+        self._step_started_s: float | None = None  # … since when it runs …
+        self._after_s = 0.0  # … and the expected duration of the steps after it
 
     @property
     def state(self) -> State:
@@ -65,8 +69,32 @@ class StepContext:
     def now(self) -> float:
         return self.devs.now()
 
-    def progress(self, stage: str, fraction: float, remaining_s: float | None = None) -> None:
-        self.emit(R.ProgressRecord(self.now(), stage, max(0.0, min(1.0, fraction)), remaining_s))
+    def begin_step(self, expected_s: float, after_s: float) -> None:
+        """A step starts (the engine says so): its expected duration and that of the steps
+        after it, for the time left that progress reports carry."""
+        self._step_expected_s, self._after_s = expected_s, after_s
+        self._step_started_s = self.now()
+
+    def remaining_s(self, in_step_s: float | None = None) -> float | None:
+        """The time left in the whole run: ``in_step_s`` (the step's own estimate) or what is
+        left of its expected duration, plus the steps after it."""
+        if self._step_started_s is None:
+            return None
+        if in_step_s is None:
+            in_step_s = max(self._step_expected_s - (self.now() - self._step_started_s), 0.0)
+        return in_step_s + self._after_s
+
+    def progress(self, stage: str, fraction: float | None,
+                 remaining_s: float | None = None) -> None:
+        """Report a stage and the fraction of the whole run done. The fraction never goes
+        back (a redone step, a pause's lift-off, a retract after a fault keep the bar where it
+        was); ``None`` reports the stage alone. ``remaining_s`` is the time left in this step,
+        if the step knows it better than its expected duration; the record carries the time
+        left in the whole run."""
+        if fraction is not None:
+            self.fraction = max(self.fraction, min(1.0, fraction))
+        self.emit(R.ProgressRecord(self.now(), stage, self.fraction,
+                                   self.remaining_s(remaining_s)))
 
     def warn(self, message: str) -> None:
         self.emit(R.WarningRecord(self.now(), message))

@@ -192,11 +192,15 @@ class Control:
         m, sc = self.ctx.devs.motion, self.ctx.cfg.scan
         m.velocity(theta=0.0, psi=0.0, r=0.0)
         m.move(r=min(m.status.r_mm + sc.lift_off_mm, sc.retract_r_mm))
-        self.wait_motion(20, "lifting off", 0.5, checks=False)
+        self.ctx.progress("lifting off", None)  # a pause is no progress
+        self.wait_motion(20, "lifting off", None, checks=False)
 
-    def retract(self, fraction: float = 0.96) -> None:
+    def retract(self, fraction: float | None = 0.96) -> None:
+        """r back to the retracted position (``fraction`` None: a retract after a fault or a
+        stop, which is no progress of the run)."""
         self.ctx.devs.motion.move(r=self.ctx.cfg.scan.retract_r_mm)
-        self.wait_motion(30, "retracting", fraction, checks=False)
+        self.ctx.progress("retracting", fraction)
+        self.wait_motion(30, "retracting", None, checks=False)
 
     def safe_retract(self, after_estop: bool) -> bool:
         """Retract whatever happened; True when the probe is confirmed away from the skin."""
@@ -221,7 +225,7 @@ class Control:
                 log.warning("retract: %s; resetting the drives and retrying", exc)
                 reenable()
                 m.velocity(theta=0.0, psi=0.0, r=0.0)
-            self.retract(0.97)
+            self.retract(None)
             return m.status is not None and m.status.r_mm >= retracted
         except DeviceError as exc:
             log.error("retract failed: %s", exc)

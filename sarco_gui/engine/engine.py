@@ -211,6 +211,9 @@ class ScanEngine:
             self._step = step = steps[i]
             if self.state != step.state:
                 self._to(step.state, reason)
+            data = self.ctx.data
+            self.ctx.begin_step(step.expected_s(self.cfg, data),
+                                sum(s.expected_s(self.cfg, data) for s in steps[i + 1:]))
             try:
                 self.check()
                 reason = step.run(self.ctx)
@@ -238,6 +241,10 @@ class ScanEngine:
                           f"{reason}; no operator to resume the scan")
         while not (self._resume.is_set() or self._abort.is_set() or self._estop.is_set()):
             self.devs.sleep(self.cfg.scan.control_period_s)
+            try:  # the telemetry goes on (the plots, the session): the probe is still watched
+                self.ctx.control.tick(checks=False)
+            except DeviceError:  # a silent stream: the watchdog below says which
+                pass
             self.ctx.control.watch_streams(in_contact=False)
             if self._critical_failure is not None:
                 break
@@ -257,7 +264,8 @@ class ScanEngine:
             self._to(State.RETURN_HOME, "retracted")
             try:
                 self.devs.motion.move(theta=0.0, psi=0.0)
-                self.ctx.control.wait_motion(60, "returning home", 1.0, checks=False)
+                self.ctx.progress("returning home", None)  # an aborted scan is not done
+                self.ctx.control.wait_motion(60, "returning home", None, checks=False)
             except DeviceError as exc:
                 reaction += f"; return home failed ({exc})"
             self._to(State.DONE, "aborted")

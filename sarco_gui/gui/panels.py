@@ -246,7 +246,8 @@ class UltrasoundPanel(_Panel):
                 self._fit_height()
                 self._frame_view()
         # short: a title wider than the plot widens its scene, which the view then clips
-        self.view.setTitle(f"{self.title}: θ {f.theta_deg:.1f}° · Fr {f.force_n:.2f} N")
+        force = f" · Fr {f.force_n:.2f} N" if self.model.frame_force_is_current else ""
+        self.view.setTitle(f"{self.title}: θ {f.theta_deg:.1f}°{force}")
         self.info.setText(f"frame {f.position + 1} of {f.count} · t {f.t_s:.2f} s · "
                           f"θ {f.theta_deg:.2f}° · ψ {f.psi_deg:.2f}° · r {f.r_mm:.1f} mm · "
                           f"Fr {f.force_n:.2f} N" + (f" · {f.problem}" if f.problem else ""))

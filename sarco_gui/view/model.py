@@ -33,6 +33,10 @@ CLOUD_POINTS = 8_000  # points kept of each captured cloud (the scan process sen
 PLANE_POINTS = 4_000  # scan-plane points drawn: enough to show the band the arcs were fitted to
 CSV_TIME_RESOLUTION_S = 1e-4  # the session writer rounds times to 0.1 ms
 _KIND_BY_NAME = {**{k.label: k for k in DeviceKind}, **{k.value: k for k in DeviceKind}}
+# the probe has left the skin (lifted off, retracting, gone home, stopped)
+OFF_SKIN_STATES = (State.PAUSED, State.RETRACT, State.RETURN_HOME, State.DONE, State.ABORTING,
+                   State.FAULT, State.EMERGENCY_STOP)
+PAUSED_STAGE = "Paused — press Resume"
 
 
 def force_is_radial(t_s, calibration_t_s: float | None):
@@ -138,9 +142,10 @@ class ScanView:
             self.version[t] += 1
             self.changed.emit(t)
 
-    def reset(self, stage: str = "Ready") -> None:
-        """Forget everything (a new scan starts in the same window); ``stage`` is shown until
-        the scan reports its own."""
+    def reset(self, stage: str = "Ready", remaining_s: float | None = None) -> None:
+        """Forget everything (a new scan starts in the same window); ``stage`` and the time
+        left (``remaining_s``: the whole scan's estimate) are shown until the scan reports its
+        own."""
         self.session_id: str | None = None
         self.info: dict = {}
         self.telemetry = RingBuffer(self._capacity, len(TELEMETRY_FIELDS))
@@ -154,7 +159,7 @@ class ScanView:
         self.frame: FrameView | None = None
         self.n_frames = 0
         self.state = State.IDLE
-        self.stage, self.fraction, self.remaining_s = stage, 0.0, None
+        self.stage, self.fraction, self.remaining_s = stage, 0.0, remaining_s
         self.outcome: tuple[Outcome, str] | None = None
         self.warnings: list[R.WarningRecord] = []
         self.faults: list[R.FaultRecord] = []
@@ -223,12 +228,19 @@ class ScanView:
         except ValueError:  # a session of another version: its state as written
             self.state = r.new
         if self.state == State.PAUSED:
+            self.stage = PAUSED_STAGE  # not the lift-off's stage, for as long as it waits
             self.message = f"Paused: {r.reason}"
             self._bump(Topic.MESSAGES)
+        if self.frame is not None:
+            self._bump(Topic.FRAME)  # the frame's force may no longer be the force now
         self._bump(Topic.STATUS)
 
     def _on_ProgressRecord(self, r: R.ProgressRecord) -> None:  # noqa: N802
-        self.stage, self.fraction, self.remaining_s = r.stage, r.fraction, r.remaining_s
+        if self.state != State.PAUSED:
+            self.stage = r.stage
+        # never back within a scan (the engine's rule too; kept here for older records)
+        self.fraction = max(self.fraction, r.fraction)
+        self.remaining_s = r.remaining_s
         self._bump(Topic.STATUS)
 
     def _on_SessionStarted(self, r: R.SessionStarted) -> None:  # noqa: N802
@@ -284,6 +296,13 @@ class ScanView:
         return next((k for port, k in self.ports.items() if port in fault.message), None)
 
     # --- what the panels read ---------------------------------------------------------------
+    @property
+    def frame_force_is_current(self) -> bool:
+        """Whether the frame's force is the probe's force: a reviewed frame's always (it is
+        that frame's), a live one's until the probe leaves the skin — after the lift-off or
+        the retract the last frame's force is no longer the force on the subject."""
+        return self.session is not None or self.state not in OFF_SKIN_STATES
+
     def columns(self, *names: str) -> tuple[np.ndarray, ...]:
         """Telemetry columns by name (:data:`TELEMETRY_FIELDS`), in time order."""
         d = self.telemetry.view()

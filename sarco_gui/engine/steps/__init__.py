@@ -31,6 +31,13 @@ class Step:
     state: ClassVar[State]
     pausable: ClassVar[bool] = False  # a pause may interrupt it (else it is refused: a warning)
     checkpoint: ClassVar[bool] = True  # after a pause: run again (else: from the last checkpoint)
+    typical_s: ClassVar[float] = 0.0  # device seconds it usually takes (measured on the twin)
+
+    def expected_s(self, cfg, data) -> float:
+        """How long this step should take (device time) with configuration ``cfg`` and the run's
+        ``data`` so far (a :class:`~sarco_gui.engine.context.RunData`): the time left shown
+        from Start is the sum over the steps to come."""
+        return self.typical_s
 
     def run(self, ctx: StepContext) -> str:  # pragma: no cover - abstract
         raise NotImplementedError

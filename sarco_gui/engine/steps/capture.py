@@ -23,6 +23,7 @@ class Capture(Step):
 
     state = State.CAPTURE
     pausable = True
+    typical_s = 1.4  # θ to the next angle, settle, one depth frame
 
     def __init__(self, theta_deg: float, index: int, count: int) -> None:
         self.theta_deg, self.index, self.count = float(theta_deg), index, count
@@ -63,6 +64,7 @@ class Fit(Step):
     """θ back to zero, then band → cleaning → piecewise arcs, checked before any contact."""
 
     state = State.FIT
+    typical_s = 2.5
 
     def run(self, ctx: StepContext) -> str:
         ctx.devs.motion.move(theta=0.0)

@@ -59,6 +59,7 @@ class Approach(Step):
 
     state = State.APPROACH
     pausable = True
+    typical_s = 15.0  # θ and ψ to the start, r in to contact, the force settled
 
     def run(self, ctx: StepContext) -> str:
         c, sc, m = ctx.control, ctx.cfg.scan, ctx.devs.motion
@@ -85,8 +86,18 @@ class Sweep(Step):
     pausable = True
     checkpoint = False
 
+    STEPWISE_POINT_S = 5.0  # a step of θ, ψ normal, the force settled (≤ 3 s), a frame
+
     def __init__(self) -> None:
         self.frame_index = 0  # frames recorded so far, over every resumption
+
+    def expected_s(self, cfg, data) -> float:
+        sc = cfg.scan
+        start = sc.theta_start_deg if data.sweep_from_deg is None else data.sweep_from_deg
+        span = max(sc.theta_end_deg - start, 0.0)
+        if sc.mode == "stepwise":
+            return (span / sc.theta_step_deg + 1) * self.STEPWISE_POINT_S
+        return span / sc.sweep_speed_deg_s
 
     def run(self, ctx: StepContext) -> str:
         ctx.devs.ultrasound.frames()  # frames from before the sweep are not the scan's

@@ -11,6 +11,7 @@ __all__ = ["ReturnHome", "Retract"]
 
 class Retract(Step):
     state = State.RETRACT
+    typical_s = 10.0
 
     def run(self, ctx: StepContext) -> str:
         ctx.control.retract()
@@ -19,6 +20,7 @@ class Retract(Step):
 
 class ReturnHome(Step):
     state = State.RETURN_HOME
+    typical_s = 2.5
 
     def run(self, ctx: StepContext) -> str:
         ctx.devs.motion.move(theta=0.0, psi=0.0)

@@ -18,6 +18,7 @@ class Connect(Step):
     """Every stream delivering (the watchdogs, strictly), open3d imported ahead of the fit."""
 
     state = State.CONNECTING
+    typical_s = 0.5
 
     def run(self, ctx: StepContext) -> str:
         from sarco_gui.cloudtools import preload  # noqa: PLC0415 - open3d: seconds to import
@@ -30,6 +31,7 @@ class Connect(Step):
 
 class Home(Step):
     state = State.HOMING
+    typical_s = 1.0
 
     def run(self, ctx: StepContext) -> str:
         m = ctx.devs.motion
@@ -43,6 +45,7 @@ class ScanPlane(Step):
     """The linear guide to the scan plane, θ and ψ to zero."""
 
     state = State.MOVE_TO_SCAN_PLANE
+    typical_s = 8.0  # the linear guide from home to the scan plane
 
     def run(self, ctx: StepContext) -> str:
         z = ctx.cfg.capture.scan_z_mm
@@ -57,6 +60,9 @@ class CalibrateForce(Step):
 
     state = State.CALIBRATE_FORCE
     MASS_RANGE_KG = (0.05, 2.0)  # a probe weighs a few hundred grams
+
+    def expected_s(self, cfg, data) -> float:
+        return 0.3 + 1.1 * len(cfg.scan.force_calibration_tilts_deg)
 
     def run(self, ctx: StepContext) -> str:
         m, wait = ctx.devs.motion, ctx.control.wait_motion

@@ -13,7 +13,7 @@ from sarco_gui.errors import SarcoError
 from sarco_gui.store.summary import summarize
 from sarco_gui.view import ScanView, Topic, Versions
 
-__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text"]
+__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text", "time_left_text"]
 
 
 def set_text(label, text: str) -> None:
@@ -23,7 +23,7 @@ def set_text(label, text: str) -> None:
 
 class StatusPanel(QGroupBox):
     """The engine's state, the stage it reports, the progress of the whole run and the time
-    left in the sweep."""
+    left in it (estimated from the configuration at Start, refined as the scan goes)."""
 
     def __init__(self, model: ScanView, parent=None) -> None:
         super().__init__("Status", parent)
@@ -51,9 +51,17 @@ class StatusPanel(QGroupBox):
         value = int(m.fraction * 1000)
         if value != self.progress.value():
             self.progress.setValue(value)
-        set_text(self.remaining, "" if m.remaining_s is None else
-                 f"about {math.ceil(m.remaining_s)} s left in the sweep")
+        set_text(self.remaining, "" if m.remaining_s is None or m.outcome is not None
+                 else time_left_text(m.remaining_s))
         return True
+
+
+def time_left_text(seconds: float) -> str:
+    """``about 1 min 50 s left`` (whole seconds, rounded up)."""
+    s = max(math.ceil(seconds), 0)
+    if s < 60:
+        return f"about {s} s left"
+    return f"about {s // 60} min {s % 60:02d} s left"
 
 
 def recorded_text(s: dict) -> str:

@@ -31,6 +31,7 @@ from sarco_gui import __version__
 from sarco_gui import records as R
 from sarco_gui.app import GuiOptions, resolve_sessions_dir
 from sarco_gui.config import Config
+from sarco_gui.engine.procedures import expected_s
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
@@ -109,6 +110,11 @@ class MainWindow(QMainWindow):
         self._alive.timeout.connect(self._heartbeat)
         self._alive.start(HEARTBEAT_MS)
         self.folder_dialog: QMessageBox | None = None
+        self.folder_warning: str | None = None
+        self._launch_timer = QTimer(self)  # Start waits for the last scan's process to end
+        self._launch_timer.setSingleShot(True)
+        self._launch_timer.setInterval(50)
+        self._launch_timer.timeout.connect(self._launch)
         QTimer.singleShot(0, self.check_sessions_dir)  # at launch, once the window is up
 
     @property
@@ -258,6 +264,7 @@ class MainWindow(QMainWindow):
         not: a dialog that says what is wrong and how to fix it (an unattended run only gets
         the message line: nobody would close a dialog)."""
         chk = check_folder(self.sessions_dir, fix=FOLDER_FIX)
+        self.folder_warning = chk.warning  # usable but nearly full
         if chk.ok:
             if chk.warning:
                 self.message.setText(chk.warning)
@@ -287,15 +294,35 @@ class MainWindow(QMainWindow):
 
     # --- commands -----------------------------------------------------------------------------
     def start_scan(self) -> None:
-        if self.launcher is not None and self.launcher.running():
-            return
+        if self._launch_timer.isActive() or (self.launcher is not None and
+                                             self.launcher.running() and self.outcome is None):
+            return  # a scan is under way, or about to start
         if not self.check_sessions_dir():  # no scan, not even a session folder
             self.start_refused.emit(self.message.text())
             return
         self.outcome = None
-        self.model.reset(stage="Connecting to the devices …")
+        # nothing of the last scan is left on screen: state, stage, progress, time left (the
+        # whole scan's estimate), lights, panels, messages, the summary, the status bar
+        self.model.reset(stage="Connecting to the devices …",
+                         remaining_s=expected_s(self.config))
         self.summary.hide()
         self.message.setText("")
+        self.device_lights.refresh()
+        self.statusBar().showMessage(f"Scanning — the session goes to {self.sessions_dir}" +
+                                     (f" · {self.folder_warning}" if self.folder_warning else ""))
+        self.start_btn.setEnabled(False)
+        self._show_status()
+        self._launch()
+
+    def _launch(self) -> None:
+        """The scan process, once the last one has ended: its session closes (and Start is
+        enabled) a moment before it has closed its devices, and a Start pressed meanwhile
+        used to do nothing at all."""
+        last = self.launcher
+        if last is not None and last.running():
+            last.dropped_reported = True  # a new scan is on screen: not its status bar
+            self._launch_timer.start()
+            return
         self.launcher = ScanLauncher(self.config, self.sessions_dir,
                                      speed=self.options.speed,
                                      subject=self.subject.text().strip() or "anonymous",
@@ -305,6 +332,7 @@ class MainWindow(QMainWindow):
             self.launcher.start()  # creates the session's folder
         except OSError as exc:  # the folder went away, or filled up, since the check
             self.launcher = None
+            self._set_buttons(running=False)
             self._refuse_start(f"cannot save sessions in {self.sessions_dir}: "
                                f"{exc.strerror or exc}; {FOLDER_FIX}")
             return
