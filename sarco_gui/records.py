@@ -16,7 +16,9 @@ from sarco_gui.vocabulary import Command, DeviceKind, FaultKind, Outcome, State
 __all__ = ["CalibrationRecord", "CloudRecord", "Command", "DeviceKind", "FaultKind", "FaultRecord",
            "FitRecord", "FrameRecord", "Outcome", "PathRecord", "ProgressRecord", "Record",
            "SessionClosed", "SessionStarted", "State", "StateChanged", "TelemetryRecord",
-           "WarningRecord"]
+           "WarningRecord", "FRAME_DROPPED"]
+
+FRAME_DROPPED = "frame-dropped"  # WarningRecord.kind: an ultrasound frame that was not recorded
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,7 @@ class CalibrationRecord(Record):
 @dataclass(frozen=True)
 class WarningRecord(Record):
     message: str
+    kind: str = ""  # what a summary counts it as (FRAME_DROPPED), if anything
 
 
 @dataclass(frozen=True)

@@ -96,5 +96,5 @@ class StepContext:
         self.emit(R.ProgressRecord(self.now(), stage, self.fraction,
                                    self.remaining_s(remaining_s)))
 
-    def warn(self, message: str) -> None:
-        self.emit(R.WarningRecord(self.now(), message))
+    def warn(self, message: str, kind: str = "") -> None:
+        self.emit(R.WarningRecord(self.now(), message, kind))

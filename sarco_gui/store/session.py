@@ -229,7 +229,8 @@ class SessionWriter:
         self._save_meta()
 
     def _on_WarningRecord(self, rec: R.WarningRecord) -> None:  # noqa: N802
-        self.meta["warnings"].append({"t_s": rec.t_s, "message": rec.message})
+        self.meta["warnings"].append({"t_s": rec.t_s, "message": rec.message,
+                                      **({"kind": rec.kind} if rec.kind else {})})
 
     def _on_FaultRecord(self, rec: R.FaultRecord) -> None:  # noqa: N802
         self.meta["faults"].append({"t_s": rec.t_s, "kind": rec.kind, "message": rec.message,

@@ -64,7 +64,8 @@ def _timed_records(meta: dict) -> list[R.Record]:
         out.append(R.CalibrationRecord(float(force["t_s"]), bias,
                                        _float(force.get("probe_mass_kg"))))
     for w in meta.get("warnings", []):
-        out.append(R.WarningRecord(_float(w.get("t_s")), str(w.get("message", ""))))
+        out.append(R.WarningRecord(_float(w.get("t_s")), str(w.get("message", "")),
+                                   str(w.get("kind") or "")))
     for f in meta.get("faults", []):
         out.append(R.FaultRecord(_float(f.get("t_s")), str(f.get("kind", "")),
                                  str(f.get("message", "")), str(f.get("reaction", "")),

@@ -56,7 +56,7 @@ def test_session_summary_json(tmp_path, capsys):
             "device_time_s", "capture_fit_device_time_s", "sweep_device_time_s"} <= set(s)
     assert s["state"] == "done" and s["n_clouds"] == 8 and s["n_frames"] > 50
     assert set(s["fit"]) == {"algebraic", "arcs"} and set(s["force"]) == {"mean_n", "sd_n",
-                                                                         "max_n"}
+                                                                         "min_n", "max_n"}
 
 
 def test_existing_session_folder_is_refused(tmp_path, capsys):
@@ -126,7 +126,7 @@ def test_summary_of_telemetry_without_a_force_column_is_valid_json(tmp_path):
     (d / "telemetry.csv").write_text("t_s,state,z_mm,r_mm,theta_deg,psi_deg\n"
                                      "0.0,Sweep,150,30,-1,2\n0.01,Sweep,150,30,-1,2\n")
     s = summarize(d)
-    assert s["force"] == {"mean_n": None, "sd_n": None, "max_n": None}
+    assert s["force"] == {"mean_n": None, "sd_n": None, "min_n": None, "max_n": None}
     assert any("no column force_n" in p for p in s["problems"])
     json.loads(json.dumps(s, allow_nan=False))  # what --json prints is valid JSON
 

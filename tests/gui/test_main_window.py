@@ -100,8 +100,9 @@ def test_a_scan_that_ends_says_what_it_recorded_and_offers_the_review(qtbot, tmp
     assert win.summary.text.text().splitlines() == [
         "done: scan complete",
         f"{s['n_frames']} frames over θ {s['theta_range_deg'][0]:.1f} … "
-        f"{s['theta_range_deg'][1]:.1f}°",
-        f"radial force in the sweep {s['force']['mean_n']:.2f} ± {s['force']['sd_n']:.2f} N"]
+        f"{s['theta_range_deg'][1]:.1f}° kept, 0 dropped",
+        f"radial force in the sweep {s['force']['mean_n']:.2f} ± {s['force']['sd_n']:.2f} N "
+        f"(range {s['force']['min_n']:.2f} – {s['force']['max_n']:.2f} N)"]
     qtbot.mouseClick(win.summary.review_btn, Qt.MouseButton.LeftButton)
     review = win.review_windows[-1]
     qtbot.addWidget(review)
@@ -113,4 +114,4 @@ def test_the_summary_of_a_session_without_frames_or_force():
 
     s = {"state": "fault", "reason": "no contact", "n_frames": 0, "theta_range_deg": None,
          "force": {"mean_n": None, "sd_n": None}}
-    assert recorded_text(s) == "fault: no contact\n0 frames"
+    assert recorded_text(s) == "fault: no contact\n0 frames kept, 0 dropped"

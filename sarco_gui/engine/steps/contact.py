@@ -180,7 +180,7 @@ class Sweep(Step):
             k = int(np.argmin(np.abs(times - f.timestamp_s)))
             if abs(times[k] - f.timestamp_s) > limit:
                 ctx.warn(f"frame at t = {f.timestamp_s:.2f} s has no pose within "
-                         f"{limit * 1000:.0f} ms: not recorded")
+                         f"{limit * 1000:.0f} ms: not recorded", R.FRAME_DROPPED)
                 continue
             _, th, psi, r, force = hist[k]
             self.frame_index += 1

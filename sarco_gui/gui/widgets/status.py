@@ -6,14 +6,25 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import QGroupBox, QLabel, QProgressBar, QPushButton, QVBoxLayout
+from PySide6.QtCore import Qt, QUrl, Signal
+from PySide6.QtGui import QDesktopServices
+from PySide6.QtWidgets import (
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QListWidget,
+    QProgressBar,
+    QPushButton,
+    QVBoxLayout,
+)
 
 from sarco_gui.errors import SarcoError
 from sarco_gui.store.summary import summarize
 from sarco_gui.view import ScanView, Topic, Versions
 
-__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text", "time_left_text"]
+__all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text", "time_left_text",
+           "warning_lines"]
 
 
 def set_text(label, text: str) -> None:
@@ -66,21 +77,31 @@ def time_left_text(seconds: float) -> str:
 
 def recorded_text(s: dict) -> str:
     """A session summary (:func:`store.summary.summarize`) in three lines: the outcome, the
-    frames and their θ range, the radial force during the sweep."""
+    frames kept and dropped and their θ range, the radial force during the sweep."""
     lines = [s["state"] + (f": {s['reason']}" if s.get("reason") else "")]
     th = s.get("theta_range_deg")
     lines.append(f"{s['n_frames']} frames" + (f" over θ {th[0]:.1f} … {th[1]:.1f}°" if th
-                                               else ""))
+                                               else "") +
+                 f" kept, {s.get('n_frames_dropped') or 0} dropped")
     f = s.get("force") or {}
     if f.get("mean_n") is not None:
-        lines.append(f"radial force in the sweep {f['mean_n']:.2f} ± {f['sd_n']:.2f} N")
+        lines.append(f"radial force in the sweep {f['mean_n']:.2f} ± {f['sd_n']:.2f} N "
+                     f"(range {f['min_n']:.2f} – {f['max_n']:.2f} N)")
     return "\n".join(lines)
+
+
+def warning_lines(s: dict) -> list[str]:
+    """The scan's warnings, alike ones once with their count (``17× frame at t = … s …``)."""
+    return [g["message"] if g["count"] == 1 else f"{g['count']}× {g['message']}"
+            for g in s.get("warning_groups", [])]
 
 
 class SummaryBox(QGroupBox):
     """What the last scan recorded, read back from its files (the live view may have skipped
-    updates), with a button to review it. A box, not a dialog: an unattended run
-    (``--autostart --quit-when-done``) must never wait for a click."""
+    updates): outcome, frames kept and dropped, θ range, force, the folder (selectable, and a
+    button that opens it) and every warning of the scan, with a button to review it. A box, not
+    a dialog: an unattended run (``--autostart --quit-when-done``) must never wait for a
+    click."""
 
     review = Signal(Path)
 
@@ -91,16 +112,47 @@ class SummaryBox(QGroupBox):
         self.text = QLabel("")
         self.text.setTextFormat(Qt.TextFormat.PlainText)
         self.text.setWordWrap(True)
+        self.text.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.folder_text = QLineEdit("")  # selectable and copyable, however long the path
+        self.folder_text.setReadOnly(True)
+        self.open_folder_btn = QPushButton("Open folder")
+        self.open_folder_btn.setToolTip("Show the session's files in the file manager")
+        self.open_folder_btn.clicked.connect(self.open_folder)
+        row = QHBoxLayout()
+        row.addWidget(self.folder_text, 1)
+        row.addWidget(self.open_folder_btn)
+        self.warnings_label = QLabel("")
+        self.warnings = QListWidget()
+        self.warnings.setWordWrap(True)
+        self.warnings.setMaximumHeight(110)
         self.review_btn = QPushButton("Open in review …")
         self.review_btn.clicked.connect(lambda: self.review.emit(self.folder))
         bv.addWidget(self.text)
+        bv.addLayout(row)
+        bv.addWidget(self.warnings_label)
+        bv.addWidget(self.warnings)
         bv.addWidget(self.review_btn)
         self.hide()
 
     def show_session(self, folder: Path) -> None:
         self.folder = Path(folder)
+        self.folder_text.setText(str(self.folder))
+        self.folder_text.setCursorPosition(0)
+        self.warnings.clear()
+        lines: list[str] = []
         try:
-            self.text.setText(recorded_text(summarize(folder)))
+            s = summarize(folder)
         except SarcoError as exc:
             self.text.setText(f"The session cannot be read back: {exc}")
+        else:
+            self.text.setText(recorded_text(s))
+            lines = warning_lines(s)
+        self.warnings.addItems(lines)
+        self.warnings_label.setText(f"Warnings ({s['warnings']}):" if lines else
+                                    "No warnings")
+        self.warnings.setVisible(bool(lines))
         self.show()
+
+    def open_folder(self) -> None:
+        if self.folder is not None:
+            QDesktopServices.openUrl(QUrl.fromLocalFile(str(self.folder)))
