@@ -7,6 +7,13 @@ The scanning screenshot comes from the app itself::
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/sarco-gui \\
         --autostart --quit-when-done --speed max --screenshot docs/screenshot-main.png
 
+and so does the end-of-scan summary's (``devices.sim_link = "memory"`` in FILE keeps a loaded
+machine's pseudo-terminals out of the way)::
+
+    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/sarco-gui \
+        --autostart --quit-when-done --speed max --subject S-001 --operator "op A" \
+        --config FILE --sessions-dir DIR --screenshot docs/screenshot-summary.png
+
 Five *simulated* operators measure the bean-curd thickness on the frames nearest
 θ = −40 … 30° at 1, 3 and 5 mm from the block's visible corner (where it reaches full
 thickness; from the frame's centre when the block fills the frame), each click placed at the

@@ -137,7 +137,8 @@ class SummaryBox(QGroupBox):
     def show_session(self, folder: Path) -> None:
         self.folder = Path(folder)
         self.folder_text.setText(str(self.folder))
-        self.folder_text.setCursorPosition(0)
+        self.folder_text.setToolTip(str(self.folder))
+        self.folder_text.end(False)  # the session's own name shows, not the common start
         self.warnings.clear()
         lines: list[str] = []
         try:

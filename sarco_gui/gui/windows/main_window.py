@@ -15,6 +15,7 @@ from PySide6.QtCore import QPoint, QRect, Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QPainter, QShortcut
 from PySide6.QtWidgets import (
     QFormLayout,
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QLabel,
@@ -22,6 +23,7 @@ from PySide6.QtWidgets import (
     QMainWindow,
     QMessageBox,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QVBoxLayout,
     QWidget,
@@ -65,6 +67,32 @@ def save_screenshot(widget: QWidget, path: Path) -> None:
         painter.end()
     if not pix.save(str(path)):
         raise OSError(f"could not save screenshot to {path}")
+
+
+def _scroll_from(layout: QVBoxLayout, first: QWidget) -> QScrollArea:
+    """Move ``first`` and everything after it in ``layout`` into a vertical scroll area at
+    its place: a column taller than the window (status, devices, a long end-of-scan summary)
+    then scrolls instead of squeezing its labels unreadable, and what is above ``first`` (the
+    commands, the EMERGENCY STOP) never leaves the screen."""
+    inner = QWidget()
+    iv = QVBoxLayout(inner)
+    iv.setContentsMargins(0, 0, 0, 0)
+    at = layout.indexOf(first)
+    while layout.count() > at:
+        item = layout.takeAt(at)
+        if item.widget() is not None:
+            iv.addWidget(item.widget())
+        elif item.layout() is not None:
+            iv.addLayout(item.layout())
+        else:
+            iv.addStretch(1)
+    area = QScrollArea()
+    area.setWidget(inner)
+    area.setWidgetResizable(True)
+    area.setFrameShape(QFrame.Shape.NoFrame)
+    area.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+    layout.addWidget(area, 1)
+    return area
 
 
 LIVE_3D_POINTS = 40_000  # points drawn in the live 3D view (software OpenGL: ~25 ms a frame)
@@ -198,6 +226,7 @@ class MainWindow(QMainWindow):
         # fixed: the panels must not shift when the end-of-scan summary appears (a resized GL
         # view is black until it repaints)
         left.setFixedWidth(300)
+        self.left_scroll = _scroll_from(lv, self.status)
         return left
 
     def _menus(self) -> None:
@@ -382,6 +411,7 @@ class MainWindow(QMainWindow):
         else:
             self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
             self.summary.show_session(where)
+            QTimer.singleShot(0, lambda: self.left_scroll.ensureWidgetVisible(self.summary))
         self.scan_finished.emit(rec.state)
 
     def _show_status(self) -> None:
