@@ -143,7 +143,7 @@ class MainWindow(QMainWindow):
         self._launch_timer.setSingleShot(True)
         self._launch_timer.setInterval(50)
         self._launch_timer.timeout.connect(self._launch)
-        QTimer.singleShot(0, self.check_sessions_dir)  # at launch, once the window is up
+        QTimer.singleShot(0, self, self.check_sessions_dir)  # at launch, once shown
 
     @property
     def state(self) -> State:
@@ -411,7 +411,8 @@ class MainWindow(QMainWindow):
         else:
             self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
             self.summary.show_session(where)
-            QTimer.singleShot(0, lambda: self.left_scroll.ensureWidgetVisible(self.summary))
+            QTimer.singleShot(0, self, lambda: self.left_scroll.ensureWidgetVisible(
+                self.summary))
         self.scan_finished.emit(rec.state)
 
     def _show_status(self) -> None:
