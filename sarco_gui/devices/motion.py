@@ -67,7 +67,7 @@ class MotionController:
 
     def __init__(self, transport: Transport, now: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 reply_timeout_s: float = 1.0, trail: int = 1024) -> None:
+                 reply_timeout_s: float = 1.0, trail: int = 4096) -> None:
         self.transport = transport
         self.now = now
         self.sleep = sleep

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from sarco_gui.devices.ultrasound import UltrasoundFrame
+from sarco_gui.records import FRAME_DROPPED
 
 __all__ = ["GAP_S", "WAIT_S", "FrameTagger"]
 
@@ -68,7 +69,7 @@ class FrameTagger:
             if pose is None or k < 0 or abs(f_t[k] - t) > GAP_S:
                 self.dropped += 1
                 ctx.warn(f"frame at t = {t:.2f} s has no pose or force within "
-                         f"{GAP_S * 1000:.0f} ms: not recorded")
+                         f"{GAP_S * 1000:.0f} ms: not recorded", FRAME_DROPPED)
                 continue
             th, psi, r = pose
             force = ctx.data.gravity.radial(ft[k][1].force, th + psi)

@@ -11,6 +11,7 @@ from sarco_gui.devices.force import GravityModel
 from sarco_gui.devices.force_protocol import Wrench
 from sarco_gui.devices.motion_protocol import Status
 from sarco_gui.devices.ultrasound import UltrasoundFrame
+from sarco_gui.records import FRAME_DROPPED
 from sarco_gui.engine.tagging import GAP_S, WAIT_S, FrameTagger
 
 
@@ -42,7 +43,8 @@ class Streams:
         devs = SimpleNamespace(
             motion=SimpleNamespace(trail=self._motion), force=SimpleNamespace(trail=self._force),
             ultrasound=SimpleNamespace(frames=self._take))
-        return SimpleNamespace(devs=devs, now=lambda: now, warn=warnings.append,
+        return SimpleNamespace(devs=devs, now=lambda: now,
+                               warn=lambda message, kind="": warnings.append((message, kind)),
                                warnings=warnings,
                                data=SimpleNamespace(gravity=GravityModel((0.0, 0.0, 0.0), 0.0)))
 
@@ -76,8 +78,8 @@ def test_a_frame_with_no_status_line_near_it_is_dropped_with_a_warning():
     ctx = s.ctx(now=2.0)
     placed = tagger.tag(ctx)
     assert [f.index for f, *_ in placed] == [0, 2] and tagger.dropped == 1
-    assert ctx.warnings == [f"frame at t = 1.00 s has no pose or force within "
-                            f"{GAP_S * 1000:.0f} ms: not recorded"]
+    assert ctx.warnings == [(f"frame at t = 1.00 s has no pose or force within "
+                             f"{GAP_S * 1000:.0f} ms: not recorded", FRAME_DROPPED)]
 
 
 def test_waiting_ends_after_its_time_or_at_the_end_of_the_sweep():

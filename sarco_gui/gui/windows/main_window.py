@@ -15,6 +15,7 @@ from PySide6.QtCore import QPoint, QRect, Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QPainter, QShortcut
 from PySide6.QtWidgets import (
     QFormLayout,
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QLabel,
@@ -22,6 +23,7 @@ from PySide6.QtWidgets import (
     QMainWindow,
     QMessageBox,
     QPushButton,
+    QScrollArea,
     QSplitter,
     QVBoxLayout,
     QWidget,
@@ -31,6 +33,7 @@ from sarco_gui import __version__
 from sarco_gui import records as R
 from sarco_gui.app import GuiOptions, resolve_sessions_dir
 from sarco_gui.config import Config
+from sarco_gui.engine.procedures import expected_s
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.bridge import EngineBridge
 from sarco_gui.gui.dialogs.settings import SettingsDialog
@@ -42,6 +45,7 @@ from sarco_gui.gui.widgets.status import StatusPanel, SummaryBox, set_text
 from sarco_gui.gui.windows.support_menus import SupportMenus
 from sarco_gui.runner import ScanLauncher
 from sarco_gui.settings import UserSettings, default_settings_path, save_settings
+from sarco_gui.store.folders import check_folder
 from sarco_gui.view import ScanView, Topic, Versions
 from sarco_gui.vocabulary import Outcome, State
 
@@ -67,6 +71,32 @@ def save_screenshot(widget: QWidget, path: Path) -> None:
         raise OSError(f"could not save screenshot to {path}")
 
 
+def _scroll_from(layout: QVBoxLayout, first: QWidget) -> QScrollArea:
+    """Move ``first`` and everything after it in ``layout`` into a vertical scroll area at
+    its place: a column taller than the window (status, devices, a long end-of-scan summary)
+    then scrolls instead of squeezing its labels unreadable, and what is above ``first`` (the
+    commands, the EMERGENCY STOP) never leaves the screen."""
+    inner = QWidget()
+    iv = QVBoxLayout(inner)
+    iv.setContentsMargins(0, 0, 0, 0)
+    at = layout.indexOf(first)
+    while layout.count() > at:
+        item = layout.takeAt(at)
+        if item.widget() is not None:
+            iv.addWidget(item.widget())
+        elif item.layout() is not None:
+            iv.addLayout(item.layout())
+        else:
+            iv.addStretch(1)
+    area = QScrollArea()
+    area.setWidget(inner)
+    area.setWidgetResizable(True)
+    area.setFrameShape(QFrame.Shape.NoFrame)
+    area.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+    layout.addWidget(area, 1)
+    return area
+
+
 LIVE_3D_POINTS = 40_000  # points drawn in the live 3D view (software OpenGL: ~25 ms a frame)
 LIVE_SPAN_S = 120.0  # the telemetry plots show the last two minutes (a whole sweep and more)
 PROBE_3D_INTERVAL_S = 0.2  # the live 3D probe moves at most 5 times a second
@@ -75,10 +105,12 @@ HEARTBEAT_MS = 250  # the scan pauses if the window is silent for scan.window_ti
 _STATUS_RECORDS = (R.StateChanged, R.SessionStarted, R.WarningRecord, R.FaultRecord,
                    R.SessionClosed)
 pg.setConfigOptions(antialias=True, background="w", foreground="k")
+FOLDER_FIX = "choose another one in Settings … or start sarco-gui with --sessions-dir DIR"
 
 
 class MainWindow(QMainWindow):
     scan_finished = Signal(str)
+    start_refused = Signal(str)  # Start found no usable sessions folder: what is wrong
 
     def __init__(self, config: Config, options: GuiOptions,
                  settings: UserSettings | None = None) -> None:
@@ -111,6 +143,13 @@ class MainWindow(QMainWindow):
         self._alive = QTimer(self)  # tells the scan process that this window still answers
         self._alive.timeout.connect(self._heartbeat)
         self._alive.start(HEARTBEAT_MS)
+        self.folder_dialog: QMessageBox | None = None
+        self.folder_warning: str | None = None
+        self._launch_timer = QTimer(self)  # Start waits for the last scan's process to end
+        self._launch_timer.setSingleShot(True)
+        self._launch_timer.setInterval(50)
+        self._launch_timer.timeout.connect(self._launch)
+        QTimer.singleShot(0, self, self.check_sessions_dir)  # at launch, once shown
 
     @property
     def state(self) -> State:
@@ -200,6 +239,7 @@ class MainWindow(QMainWindow):
         # fixed: the panels must not shift when the end-of-scan summary appears (a resized GL
         # view is black until it repaints)
         left.setFixedWidth(300)
+        self.left_scroll = _scroll_from(lv, self.status)
         return left
 
     def _menus(self) -> None:
@@ -265,6 +305,40 @@ class MainWindow(QMainWindow):
         self.abort_btn.setEnabled(running)
         self.estop_btn.setEnabled(True)  # always
 
+    # --- the sessions folder -----------------------------------------------------------------
+    def check_sessions_dir(self) -> bool:
+        """Whether sessions can be saved in the sessions folder (at launch and at Start). If
+        not: a dialog that says what is wrong and how to fix it (an unattended run only gets
+        the message line: nobody would close a dialog)."""
+        chk = check_folder(self.sessions_dir, fix=FOLDER_FIX)
+        self.folder_warning = chk.warning  # usable but nearly full
+        if chk.ok:
+            if chk.warning:
+                self.message.setText(chk.warning)
+            return True
+        self._folder_unusable(chk.error)
+        return False
+
+    def _folder_unusable(self, problem: str) -> None:
+        self.statusBar().showMessage(f"Sessions cannot be saved in {self.sessions_dir}")
+        self.message.setText(problem)
+        if self.options.quit_when_done:
+            return
+        box = self.folder_dialog
+        if box is None:
+            box = QMessageBox(QMessageBox.Icon.Warning, "Sessions folder", "",
+                              QMessageBox.StandardButton.Close, self)
+            box.addButton("Settings …", QMessageBox.ButtonRole.ActionRole).clicked.connect(
+                self.open_settings)
+            self.folder_dialog = box
+        box.setText("Sessions cannot be saved in this folder, so no scan can start.")
+        box.setInformativeText(problem)
+        box.open()  # not exec(): the window (and its e-stop) keeps answering
+
+    def _refuse_start(self, problem: str) -> None:
+        self._folder_unusable(problem)
+        self.start_refused.emit(problem)
+
     # --- commands -----------------------------------------------------------------------------
     def request_start(self) -> QMessageBox | None:
         """Start (the button): a scan without a pseudonym only once the operator has said so
@@ -290,20 +364,57 @@ class MainWindow(QMainWindow):
 
     def start_scan(self) -> None:
         """Start now, with the pseudonym as it is (``--autostart``: the operator has chosen)."""
-        if (self.launcher is not None and self.launcher.running()) or self._check_subject:
+        if self._check_subject:  # after an emergency stop: the subject is checked first
+            return
+        if self._launch_timer.isActive() or (self.launcher is not None and
+                                             self.launcher.running() and self.outcome is None):
+            return  # a scan is under way, or about to start
+        if self.support_menus.checking():  # the device check has the serial ports open
+            self.statusBar().showMessage("The device check is still running: start the scan "
+                                         "when it has finished")
+            self.start_refused.emit("the device check is still running")
+            return
+        if not self.check_sessions_dir():  # no scan, not even a session folder
+            self.start_refused.emit(self.message.text())
             return
         if not self.subject.text().strip():
             self.subject.setText("anonymous")  # the field shows what the session saves
         self.outcome = None
-        self.model.reset(stage="Connecting to the devices …")
+        # nothing of the last scan is left on screen: state, stage, progress, time left (the
+        # whole scan's estimate), lights, panels, messages, the summary, the status bar
+        self.model.reset(stage="Connecting to the devices …",
+                         remaining_s=expected_s(self.config))
         self.summary.hide()
         self.message.setText("")
+        self.device_lights.refresh()
+        self.statusBar().showMessage(f"Scanning — the session goes to {self.sessions_dir}" +
+                                     (f" · {self.folder_warning}" if self.folder_warning else ""))
+        self.start_btn.setEnabled(False)
+        self._show_status()
+        self._launch()
+
+    def _launch(self) -> None:
+        """The scan process, once the last one has ended: its session closes (and Start is
+        enabled) a moment before it has closed its devices, and a Start pressed meanwhile
+        used to do nothing at all."""
+        last = self.launcher
+        if last is not None and last.running():
+            last.dropped_reported = True  # a new scan is on screen: not its status bar
+            self._launch_timer.start()
+            return
         self.launcher = ScanLauncher(self.config, self.sessions_dir,
                                      speed=self.options.speed,
                                      subject=self.subject.text().strip() or "anonymous",
                                      operator=self.operator.text().strip(),
                                      subscribers=[self.bridge], phantom=self.options.phantom)
-        self.launcher.start()
+        try:
+            self.launcher.start()  # creates the session's folder
+        except OSError as exc:  # the folder went away, or filled up, since the check
+            self.launcher = None
+            self._set_buttons(running=False)
+            self._refuse_start(f"cannot save sessions in {self.sessions_dir}: "
+                               f"{exc.strerror or exc}; {FOLDER_FIX}")
+            return
         self._set_buttons(running=True)
         self.pause_btn.setText("Pause")
         self._show_status()
@@ -359,6 +470,8 @@ class MainWindow(QMainWindow):
         else:
             self.statusBar().showMessage(f"Session {rec.state} — saved in {where}")
             self.summary.show_session(where)
+            QTimer.singleShot(0, self, lambda: self.left_scroll.ensureWidgetVisible(
+                self.summary))
         self.scan_finished.emit(rec.state)
 
     def _show_status(self) -> None:

@@ -34,6 +34,10 @@ class SupportMenus(QObject):
         la = getattr(self.window, "launcher", None)
         return la is not None and la.running()
 
+    def checking(self) -> bool:
+        """A device check is under way (it has the devices open: no scan may start)."""
+        return any(getattr(w, "running", lambda: False)() for w in self.windows)
+
     def _update(self) -> None:
         running = self.scan_running()
         self.check_action.setEnabled(not running)
