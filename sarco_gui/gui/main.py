@@ -18,8 +18,8 @@ from sarco_gui.config import Config, load_config
 from sarco_gui.errors import SarcoError
 from sarco_gui.gui.windows.main_window import MainWindow, save_screenshot
 from sarco_gui.settings import default_settings_path, load_settings
-from sarco_gui.support import log_to_file
 from sarco_gui.store.folders import check_folder
+from sarco_gui.support import log_to_file
 from sarco_gui.vocabulary import Outcome
 
 SETTLE_MS = 500  # from the end of a scan to its screenshot: three redraw ticks and a GL frame

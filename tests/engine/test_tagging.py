@@ -11,8 +11,8 @@ from sarco_gui.devices.force import GravityModel
 from sarco_gui.devices.force_protocol import Wrench
 from sarco_gui.devices.motion_protocol import Status
 from sarco_gui.devices.ultrasound import UltrasoundFrame
-from sarco_gui.records import FRAME_DROPPED
 from sarco_gui.engine.tagging import GAP_S, WAIT_S, FrameTagger
+from sarco_gui.records import FRAME_DROPPED
 
 
 def _status(t, theta):
