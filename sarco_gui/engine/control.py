@@ -194,9 +194,11 @@ class Control:
         ctx = self.ctx
         t0 = ctx.now()
         self.holds += 1
-        ctx.devs.motion.velocity(theta=0.0, psi=0.0, r=0.0)
         try:
             while self._late():
+                # zero set-points, refreshed: the controller's host watchdog (HOST_LOST) sees
+                # a host that is alive and holding, not one that fell silent
+                ctx.devs.motion.velocity(theta=0.0, psi=0.0, r=0.0)
                 ctx.devs.sleep(ctx.cfg.scan.control_period_s)
                 self.tick()
                 self.watch_streams(in_contact=True)

@@ -2,30 +2,11 @@
 an emergency stop), the whole scan's time left from Start, "Paused — press Resume", plots that
 go on while paused, and a second scan that starts with nothing of the first on screen."""
 
-import dataclasses
 
 from PySide6.QtCore import Qt
 
-from sarco_gui.app import parse_gui_args
-from sarco_gui.config import Config
-from sarco_gui.gui.windows.main_window import MainWindow
 from sarco_gui.vocabulary import State
-from tests.conftest import fast_twin
-
-
-def _window(qtbot, tmp_path, **scan):
-    cfg = fast_twin(Config())
-    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan))
-    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"])
-    win = MainWindow(cfg, opts)
-    qtbot.addWidget(win)
-    win.show()
-    qtbot.waitExposed(win)
-    return win
-
-
-def _engine_in(win, state) -> bool:
-    return win.launcher is not None and win.launcher.state == state
+from tests.gui.test_scan_window import _engine_in, _window
 
 
 def test_progress_never_goes_back_and_the_time_left_shows_from_start(qtbot, tmp_path):
@@ -34,6 +15,7 @@ def test_progress_never_goes_back_and_the_time_left_shows_from_start(qtbot, tmp_
     win.status.progress.valueChanged.connect(values.append)
     finished = []
     win.scan_finished.connect(finished.append)
+    qtbot.mouseClick(win.checked_btn, Qt.MouseButton.LeftButton)  # the subject is checked
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     # the whole scan's estimate, before any record has come (not only once the sweep starts)
     assert win.status.remaining.text().startswith("about ")
@@ -72,15 +54,16 @@ def test_an_emergency_stop_keeps_the_bar_and_the_next_scan_starts_clean(qtbot, t
     assert sig.args == ["emergency-stop"]
     win.redraw_all()
     assert win.status.progress.value() <= at_stop + 60, (at_stop, win.status.progress.value())
-    assert win.status.state_label.text() == "EmergencyStop"
+    assert win.status.state_label.text() == "Emergency stop"
     assert "saved in" in win.statusBar().currentMessage()
 
     finished = []
     win.scan_finished.connect(finished.append)
+    qtbot.mouseClick(win.checked_btn, Qt.MouseButton.LeftButton)  # the subject is checked
     qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     win.redraw_all()
     s = win.status
-    assert s.state_label.text() not in ("EmergencyStop", "Fault")
+    assert s.state_label.text() not in ("Emergency stop", "Fault")
     assert s.progress.value() == 0 and s.stage_label.text().startswith("Connecting")
     assert s.remaining.text().startswith("about ")
     bar = win.statusBar().currentMessage()

@@ -1,30 +1,15 @@
 """The end-of-scan summary: frames kept and dropped, θ range, force mean ± SD and range, the
 folder, and every warning of the scan (alike ones once, with their count)."""
 
-import dataclasses
 import json
 
 from PySide6.QtCore import Qt
 
 from sarco_gui import records as R
-from sarco_gui.app import parse_gui_args
-from sarco_gui.config import Config
 from sarco_gui.gui.widgets.status import SummaryBox
-from sarco_gui.gui.windows.main_window import MainWindow
 from sarco_gui.store.session import SessionWriter
 from sarco_gui.store.summary import summarize
-from tests.conftest import fast_twin
-
-
-def _window(qtbot, tmp_path, **scan):
-    cfg = fast_twin(Config())
-    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan))
-    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"])
-    win = MainWindow(cfg, opts)
-    qtbot.addWidget(win)
-    win.show()
-    qtbot.waitExposed(win)
-    return win
+from tests.gui.test_scan_window import _window
 
 
 def test_the_summary_lists_what_was_recorded_and_every_warning(qtbot, tmp_path):

@@ -25,7 +25,7 @@ def _bad_folder(tmp_path):
 def _window(qtbot, tmp_path, sessions_dir=None):
     extra = ["--sessions-dir", str(sessions_dir)] if sessions_dir else []
     opts = parse_gui_args(["--settings", str(tmp_path / "settings.toml"), "--speed", "max",
-                           *extra])
+                           "--subject", "S-test", *extra])
     win = MainWindow(fast_twin(Config()), opts, load_settings(opts.settings))
     qtbot.addWidget(win)
     win.show()
