@@ -43,15 +43,21 @@ def small_disk(tmp_path):
 
 
 def fill(disk: Path) -> int:
-    """Write zeros into ``disk`` until it is full; the bytes written."""
-    n = 0
-    with open(disk / "filler.bin", "wb", buffering=0) as f:
-        block = b"\0" * (1 << 16)
-        while True:
-            try:
-                n += f.write(block)
-            except OSError:
-                return n
+    """Take every free byte of ``disk`` in one go (fallocate), so that nothing freed later — the
+    writer's reserve — is taken by this filler too; the bytes taken."""
+    st = os.statvfs(disk)
+    free = st.f_bavail * st.f_frsize
+    with open(disk / "filler.bin", "wb") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, free)
+        except OSError:  # a little was taken meanwhile: what is left, in blocks
+            n, block = 0, b"\0" * (1 << 16)
+            while True:
+                try:
+                    n += os.write(f.fileno(), block)
+                except OSError:
+                    return n
+    return free
 
 
 def test_a_full_disk_mid_sweep_is_a_fault_that_names_the_write_and_retracts(small_disk):
