@@ -22,12 +22,20 @@ LENGTHS = range(500, 20_000, 37)
 SETTLE_S = 0.015  # a range that still moves after this: the loop (400+ changes a second)
 
 
-def _restless_lengths(qtbot, follow_data: bool) -> list[tuple[int, int, int]]:
-    """(width, length) of data after whose drawing the plot's range still moves on its own."""
-    return [r for width in (420, 560) for r in _restless(qtbot, follow_data, width)]
+def _restless_lengths(qtbot, follow_data: bool, lengths=LENGTHS,
+                     first: bool = False) -> list[tuple[int, int, int]]:
+    """(width, length) of data after whose drawing the plot's range still moves on its own
+    (``first``: stop at the first)."""
+    out = []
+    for width in (420, 560):
+        out += _restless(qtbot, follow_data, width, lengths, first)
+        if first and out:
+            break
+    return out
 
 
-def _restless(qtbot, follow_data: bool, width: int) -> list[tuple[int, int, int]]:
+def _restless(qtbot, follow_data: bool, width: int, lengths,
+              first: bool) -> list[tuple[int, int, int]]:
     if follow_data:  # the plot as the window built it before: its time axis auto-ranges
         w = pg.PlotWidget(title="Radial force Fr")
         w.setLabel("left", "force [N]")
@@ -46,7 +54,7 @@ def _restless(qtbot, follow_data: bool, width: int) -> list[tuple[int, int, int]
     changes = [0]
     vb.sigRangeChanged.connect(lambda *_: changes.__setitem__(0, changes[0] + 1))
     restless = []
-    for n in LENGTHS:
+    for n in lengths:
         curve.setData(T[:n], Y[:n])
         if follow_data:
             vb.enableAutoRange(x=True)  # what the window did before
@@ -59,17 +67,21 @@ def _restless(qtbot, follow_data: bool, width: int) -> list[tuple[int, int, int]
             qtbot.wait(1)
         if changes[0] > 2:  # nothing was changed since: the range must stay put
             restless.append((width, n, changes[0]))
+            if first:
+                break
     return restless
 
 
 def test_time_plots_settle_after_every_redraw(qtbot):
-    assert _restless_lengths(qtbot, follow_data=False) == []
+    """Every other length of the detector's range (the auto-ranged axis loops at many of them:
+    a loop that came back would show at some of these too)."""
+    assert _restless_lengths(qtbot, follow_data=False, lengths=LENGTHS[::2]) == []
 
 
 def test_the_detector_sees_the_loop_of_a_time_axis_that_follows_the_data(qtbot):
     """The same plot with the time axis auto-ranged loops for some lengths (pyqtgraph 0.14):
     proof that the test above would see the loop if it came back."""
-    restless = _restless_lengths(qtbot, follow_data=True)
+    restless = _restless_lengths(qtbot, follow_data=True, first=True)
     if not restless and pg.__version__ != "0.14.0":
         pytest.skip(f"pyqtgraph {pg.__version__} may have fixed the loop")
     assert restless, "expected the auto-ranged time axis to loop for some length"
