@@ -71,8 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fast", type=int, default=10, help="scans at --speed 4 (default 10)")
     ap.add_argument("--real", type=int, default=3, help="scans at --speed 1 (default 3)")
-    ap.add_argument("--hogs", type=int, default=os.cpu_count() or 2,
-                    help="busy processes beside the scans (default: one per core)")
+    ap.add_argument("--hogs", type=int, default=None,
+                    help="busy processes beside the scans (default: one per core; --quick: one,"
+                         " the test suite's other worker keeping the other core busy)")
     ap.add_argument("--quick", action="store_true",
                     help="one scan at --speed 4 over θ −10…0° (the test suite's smoke run)")
     Targets.add_arguments(ap)
@@ -80,10 +81,13 @@ def main(argv: list[str] | None = None) -> int:
     target = Targets()
     root = Path(tempfile.mkdtemp(prefix="sarco-loaded-"))
     config = None
-    if args.quick:
+    if args.hogs is None:
+        args.hogs = 1 if args.quick else (os.cpu_count() or 2)
+    if args.quick:  # a short sweep, the faithful pty link, a lighter depth mode
         args.fast, args.real = 1, 0
         config = root / "short.toml"
-        config.write_text("[scan]\ntheta_start_deg = -10.0\ntheta_end_deg = 0.0\n")
+        config.write_text("[scan]\ntheta_start_deg = -10.0\ntheta_end_deg = 0.0\n"
+                          "[devices]\nsim_camera_mode = \"848x480\"\n")
     hogs = _hogs(args.hogs)
     results = []
     try:
