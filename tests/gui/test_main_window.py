@@ -98,7 +98,7 @@ def test_a_scan_that_ends_says_what_it_recorded_and_offers_the_review(qtbot, tmp
     s = summarize(folder)
     assert win.summary.text.text() == recorded_text(s)
     assert win.summary.text.text().splitlines() == [
-        "done: scan complete",
+        "Done: scan complete",
         f"{s['n_frames']} frames over θ {s['theta_range_deg'][0]:.1f} … "
         f"{s['theta_range_deg'][1]:.1f}° kept, 0 dropped",
         f"radial force in the sweep {s['force']['mean_n']:.2f} ± {s['force']['sd_n']:.2f} N "
@@ -114,4 +114,4 @@ def test_the_summary_of_a_session_without_frames_or_force():
 
     s = {"state": "fault", "reason": "no contact", "n_frames": 0, "theta_range_deg": None,
          "force": {"mean_n": None, "sd_n": None}}
-    assert recorded_text(s) == "fault: no contact\n0 frames kept, 0 dropped"
+    assert recorded_text(s) == "Fault: no contact\n0 frames kept, 0 dropped"

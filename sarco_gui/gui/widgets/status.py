@@ -22,7 +22,8 @@ from PySide6.QtWidgets import (
 from sarco_gui.errors import SarcoError
 from sarco_gui.store.summary import summarize
 from sarco_gui.view import ScanView, Topic, Versions
-from sarco_gui.vocabulary import State
+from sarco_gui.view.model import outcome_text
+from sarco_gui.vocabulary import Outcome, State, session_state_label
 
 __all__ = ["StatusPanel", "SummaryBox", "recorded_text", "set_text", "state_label",
            "time_left_text", "warning_lines"]
@@ -85,7 +86,11 @@ def time_left_text(seconds: float) -> str:
 def recorded_text(s: dict) -> str:
     """A session summary (:func:`store.summary.summarize`) in three lines: the outcome, the
     frames kept and dropped and their θ range, the radial force during the sweep."""
-    lines = [s["state"] + (f": {s['reason']}" if s.get("reason") else "")]
+    state, reason = s["state"], s.get("reason") or ""
+    if state in Outcome._value2member_map_:
+        lines = [outcome_text(state, reason)]  # "Done: scan complete", "Emergency stop (…) — …"
+    else:  # a session that did not close: "Interrupted", "Recording"
+        lines = [session_state_label(state) + (f": {reason}" if reason else "")]
     th = s.get("theta_range_deg")
     lines.append(f"{s['n_frames']} frames" + (f" over θ {th[0]:.1f} … {th[1]:.1f}°" if th
                                                else "") +
