@@ -103,6 +103,12 @@ def test_a_window_that_stops_answering_pauses_the_scan(qtbot, tmp_path):
     r = [(t.t_s, t.r_mm) for t in seen if isinstance(t, R.TelemetryRecord)
          and paused.t_s - 3.0 <= t.t_s <= paused.t_s]
     assert r[-1][1] - min(v for _, v in r) >= 9.0, r[-5:]
+    # the operator resumes: the probe goes back on the skin and the sweep goes on (then the
+    # test aborts: the rest of the sweep is the resume tests' business)
+    qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=120_000)
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
-        qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
-    assert sig.args == ["done"]
+        qtbot.mouseClick(win.abort_btn, Qt.MouseButton.LeftButton)
+    assert sig.args == ["aborted"]
+    resumed = [r for r in seen if isinstance(r, R.StateChanged) and r.t_s > paused.t_s]
+    assert [r.new for r in resumed][:2] == [State.APPROACH, State.SWEEP], resumed
