@@ -112,7 +112,12 @@ def test_pause_and_resume_from_the_button_and_the_shortcut(qtbot, tmp_path):
         press(resume)
         qtbot.waitUntil(lambda: win.state != State.PAUSED, timeout=60_000)
         assert win.pause_btn.text() == "Pause"
+    # the second resume reaches the sweep again; the rest of it is the fakes' soak test's
+    qtbot.waitUntil(lambda: sum(isinstance(r, R.StateChanged) and r.new == State.SWEEP
+                                for r in seen) == 3 and _engine_in(win, State.SWEEP),
+                    timeout=300_000)
+    qtbot.mouseClick(win.abort_btn, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: bool(finished), timeout=300_000)
-    assert finished == ["done"]
+    assert finished == ["aborted"]
     assert [r.old for r in seen if isinstance(r, R.StateChanged)
             and r.new == State.PAUSED] == [State.SWEEP, State.SWEEP]
