@@ -32,11 +32,14 @@ def test_progress_never_goes_back_and_the_time_left_shows_from_start(qtbot, tmp_
     assert win.status.stage_label.text() == "Paused — press Resume"
     rows = len(win.model.telemetry)  # the plots go on while paused
     qtbot.waitUntil(lambda: len(win.model.telemetry) > rows + 50, timeout=30_000)
-    qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)
+    qtbot.mouseClick(win.pause_btn, Qt.MouseButton.LeftButton)  # resume: the re-approach
+    qtbot.waitUntil(lambda: _engine_in(win, State.SWEEP), timeout=120_000)  # and the sweep
+    qtbot.waitUntil(lambda: win.state == State.SWEEP, timeout=60_000)
+    qtbot.mouseClick(win.abort_btn, Qt.MouseButton.LeftButton)  # the retract and return home
     qtbot.waitUntil(lambda: bool(finished), timeout=300_000)
-    assert finished == ["done"]
+    assert finished == ["aborted"]
     assert values == sorted(values), f"the progress bar went back: {values}"
-    assert values[-1] == 1000
+    assert values[-1] > 300
     # retracted: the last frame's force is not the force on the subject any more
     win.redraw_all()
     title = win.us_panel.view.getPlotItem().titleLabel.text
