@@ -69,6 +69,25 @@ class Subject:
                           self.radius).r_mm
 
 
+class Trail:
+    """A device's recent data as its driver keeps them: ``read()`` at the end of each sleep
+    (None: nothing came), stamped with the clock; called with ``since``, those from then on."""
+
+    def __init__(self, clock: FakeClock, read, keep: int = 400) -> None:
+        self.read, self.keep = read, keep
+        self.items: list = []
+        clock.steppers.append(self._record)
+
+    def _record(self, t: float, dt: float) -> None:
+        datum = self.read()
+        if datum is not None:
+            self.items.append((t, datum))
+            del self.items[:-self.keep]
+
+    def __call__(self, since: float) -> list:
+        return [item for item in self.items if item[0] >= since]
+
+
 class InstantMotion:
     """No dynamics: moves go at each axis's top speed with no acceleration or servo lag
     (``instant=True``: they arrive at once); velocity set-points integrate over ``sleep`` and
@@ -92,17 +111,8 @@ class InstantMotion:
         self.specs = default_axes()
         self._ack_ms = -1.0
         self.commands: list[tuple[str, dict]] = []
-        self._trail: list[tuple[float, Status]] = []  # a status line at the end of each sleep
         clock.steppers.append(self._step)
-        clock.steppers.append(self._record)
-
-    def _record(self, t: float, dt: float) -> None:
-        if not self.silent:
-            self._trail.append((t, self.status))
-            del self._trail[:-400]
-
-    def trail(self, since: float) -> list[tuple[float, Status]]:
-        return [item for item in self._trail if item[0] >= since]
+        self.trail = Trail(clock, lambda: None if self.silent else self.status)
 
     def _step(self, t: float, dt: float) -> None:
         if not self.enabled:
@@ -239,16 +249,7 @@ class SpringForce:
         self.spike_n = 0.0  # added to the reading (a knock on the probe)
         self.silent = False  # the stream stopped
         self._last = 0.0  # when the last reading came
-        self._trail: list[tuple[float, Wrench]] = []
-        clock.steppers.append(self._record)
-
-    def _record(self, t: float, dt: float) -> None:
-        if not self.silent:
-            self._trail.append((t, self.latest))
-            del self._trail[:-400]
-
-    def trail(self, since: float) -> list[tuple[float, Wrench]]:
-        return [item for item in self._trail if item[0] >= since]
+        self.trail = Trail(clock, lambda: None if self.silent else self.latest)
 
     def reading(self) -> np.ndarray:
         p = self.motion.pos

@@ -42,11 +42,3 @@ class ClockMap:
             q.popleft()
         self._n += 1
         return t_device + q[0][1]
-
-    @property
-    def offset(self) -> float | None:
-        """Host minus device time (None before the first sample)."""
-        return self._mins[0][1] if self._mins else None
-
-    def to_host(self, t_device: float) -> float:
-        return t_device + (self.offset or 0.0)

@@ -180,7 +180,8 @@ class ForceSensor:
         return items[bisect.bisect_left(items, since, key=lambda it: it[0]):]
 
     def mean_force(self, since_s: float) -> np.ndarray:
-        """Mean raw force of the frames that arrived in the last ``since_s`` seconds."""
+        """Mean raw force of the readings taken in the last ``since_s`` seconds (their device
+        time on the host clock; the engine's ``Control.mean_force`` also waits for late ones)."""
         t0 = self.now() - since_s
         with self._lock:
             sel = [w.force for t, w in self._recent if t >= t0]

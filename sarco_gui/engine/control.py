@@ -178,12 +178,19 @@ class Control:
         On the skin, while the axes' status or the force comes late, the axes are held still
         (the force loop does not act on an old force) until both are back, or the watchdog
         trips."""
-        self.ctx.devs.sleep(self.ctx.cfg.scan.control_period_s)
-        self.tick()
-        self.watch_streams(in_contact)
-        self.ctx.check()
+        self._watched_period(in_contact)
         if in_contact and self._late():
             self._hold()
+
+    def _watched_period(self, in_contact: bool, checks: bool = True):
+        """Wait a control period, tick (with the limits or without), watch the streams and
+        honour commands; the status read."""
+        ctx = self.ctx
+        ctx.devs.sleep(ctx.cfg.scan.control_period_s)
+        st = self.tick(checks=checks)
+        self.watch_streams(in_contact)
+        ctx.check()
+        return st
 
     def _late(self) -> bool:
         d = self.ctx.devs
@@ -199,10 +206,7 @@ class Control:
                 # zero set-points, refreshed: the controller's host watchdog (HOST_LOST) sees
                 # a host that is alive and holding, not one that fell silent
                 ctx.devs.motion.velocity(theta=0.0, psi=0.0, r=0.0)
-                ctx.devs.sleep(ctx.cfg.scan.control_period_s)
-                self.tick()
-                self.watch_streams(in_contact=True)
-                ctx.check()
+                self._watched_period(in_contact=True)
         finally:
             held = ctx.now() - t0
             self.held_s += held
@@ -221,12 +225,10 @@ class Control:
         if fraction is not None:
             ctx.progress(stage, fraction)
         while True:
-            ctx.devs.sleep(ctx.cfg.scan.control_period_s)
             if checks:
-                st = self.tick()
-                self.watch_streams(in_contact=False)
-                ctx.check()
+                st = self._watched_period(in_contact=False)
             else:
+                ctx.devs.sleep(ctx.cfg.scan.control_period_s)
                 try:
                     st = self.tick(checks=False)
                 except DeviceError:
@@ -248,10 +250,7 @@ class Control:
             trail = force.trail(t1 - window_s)
             if trail and trail[-1][0] >= t1 - 2 * force.stream_period_s:
                 return np.mean([w.force for t, w in trail if t <= t1], axis=0)
-            ctx.devs.sleep(ctx.cfg.scan.control_period_s)
-            self.tick(checks=False)
-            self.watch_streams(in_contact=False)
-            ctx.check()
+            self._watched_period(in_contact=False, checks=False)
 
     # --- leaving the skin ----------------------------------------------------------------------
     def lift_off(self) -> None:

@@ -122,7 +122,8 @@ class PtyServer:
                     raise
                 return 0
             self._written += n
-            self._marks.append((self._written, self.clock.now()))
+            if self._host is not None:  # only the real-time clock's lag probe reads them
+                self._marks.append((self._written, self.clock.now()))
             return n
 
     def _serve(self) -> None:
