@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from sarco_gui import __version__
-from sarco_gui.cli import calibrate, measure
+from sarco_gui.cli import calibrate, measure, panorama
 from sarco_gui.cli.common import FAULT_CHOICES, _camera_args, _device_args
 from sarco_gui.cli.devices import cmd_conformance, cmd_devices
 from sarco_gui.cli.scans import cmd_capture, cmd_fit, cmd_scan, format_fit_table
@@ -138,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     calibrate.add_parsers(sub, _device_args)
     measure.add_parser(sub)
+    panorama.add_parser(sub)
 
     ses = sub.add_parser("session", help="inspect saved sessions")
     ses_sub = ses.add_subparsers(dest="session_command", metavar="ACTION", parser_class=_Parser)
