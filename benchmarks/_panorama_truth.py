@@ -19,7 +19,7 @@ from sarco_gui.core.calibration import Rigid
 from sarco_gui.core.tracking import image_to_reference, pixels_to_plane
 from sarco_gui.devices.sim.truth import draw_truth
 from sarco_gui.store.catalog import SessionData
-from sarco_gui.store.panorama_file import frame_edge_points
+from sarco_gui.store.panorama_file import frame_edge_points, outline_columns
 
 TRUTH_REGIONS = {
     "bean-curd": (("bean curd", "bean curd top", "bean curd bottom"),),
@@ -76,6 +76,8 @@ def truth_outlines(data: SessionData, subject: str, centre, z_mm: float = 0.0,
             cols = len(depth)
             T = image_to_reference(cal, spacing, cols, th, r, ps, z_mm)
             c = np.flatnonzero(np.isfinite(depth))
+            lo_c, hi_c = outline_columns(cols)
+            c = c[(c >= lo_c) & (c <= hi_c)]
             rows = depth[c] / spacing[0] - 0.5
             pts[k].append(pixels_to_plane(T, c, rows))
         if cols is None:

@@ -307,13 +307,28 @@ def section_centre(data: SessionData, poses: SessionPoses) -> tuple[float, float
     return tuple(float(v) for v in np.linalg.solve(A, b))  # type: ignore[return-value]
 
 
+OUTLINE_COLUMNS = (1 / 6, 5 / 6)
+"""The part of each frame's width the outlines take boundaries from: its central two thirds.
+Near the ends of the array a curved boundary is followed worst (on the twin's bean-curd sweep
+the block's inner edges are within 0.01 mm (median) of the truth over the central half of the
+columns, 0.06 over the next sixths, and 0.6 – 1.2 mm off in the outer sixths), so the outer
+sixths are not used, and the swept range an outline can span is where the central two thirds
+of some frames passed."""
+
+
+def outline_columns(columns: int) -> tuple[int, int]:
+    """The first and last column of a frame the outlines use (:data:`OUTLINE_COLUMNS`)."""
+    lo, hi = OUTLINE_COLUMNS
+    return int(math.ceil(lo * (columns - 1))), int(math.floor(hi * (columns - 1)))
+
+
 def frame_edge_points(T: np.ndarray, rows: int, columns: int) -> list[np.ndarray]:
-    """A frame's first and last columns as plane points, top row to bottom (for
-    :func:`sarco_gui.analysis.csa.frame_edges`)."""
+    """The A-lines bounding the columns the outlines use (:func:`outline_columns`) as plane
+    points, top row to bottom (for :func:`sarco_gui.analysis.csa.frame_edges`)."""
     from sarco_gui.core.tracking import pixels_to_plane  # noqa: PLC0415
 
     r = np.linspace(0.0, rows - 1.0, 25)
-    return [pixels_to_plane(T, np.full(25, c), r) for c in (0.0, columns - 1.0)]
+    return [pixels_to_plane(T, np.full(25, float(c)), r) for c in outline_columns(columns)]
 
 
 def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
@@ -338,6 +353,7 @@ def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
     bounds: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     edges: list[np.ndarray] = []
     colw = column_weights(poses.columns) ** 2  # the frame's centre outweighs its edges
+    c_lo, c_hi = outline_columns(poses.columns)
     for k, i in enumerate(pick):
         if cancelled is not None and cancelled():
             raise SarcoError("panorama cancelled: nothing was written")
@@ -355,6 +371,7 @@ def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
                 bounds[key].append(np.empty((0, 2)))
                 continue
             c = np.flatnonzero(np.isfinite(rows))
+            c = c[(c >= c_lo) & (c <= c_hi)]
             bounds[key].append(np.c_[pixels_to_plane(T, c, rows[c]), colw[c]])
         if progress is not None:
             progress(k + 1, len(pick))
