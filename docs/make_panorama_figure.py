@@ -37,7 +37,7 @@ def panel(ax, folder: Path) -> None:
     ax.imshow(p.image, cmap="gray", extent=ext, vmin=0, vmax=255)
     truth, _ = truth_outlines(data, subject, info.meta["outline_centre_mm"],
                               session_poses(data).z_mm)
-    for name, t in truth.items():
+    for t in truth.values():
         q = t.polygon_mm
         ax.plot([*q[:, 0], q[0, 0]], [*q[:, 1], q[0, 1]], "w--", lw=0.8)
     for name, poly in info.outlines.items():

@@ -48,7 +48,8 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.0"
+ALGORITHM = "layers 1.1"  # 1.1: the skin line kept over the whole contact (its echo judged against
+# the tissue below it only); 1.0 trimmed it where the face and the skin beside it are bright
 OPERATOR = f"auto ({ALGORITHM})"
 """The operator name the algorithm's measurements carry in a measurement book."""
 
@@ -860,7 +861,7 @@ FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest t
 
 
 def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, reach: int,
-                trim: bool = True, pulse_sigma: float | None = None
+                trim: bool = True, pulse_sigma: float | None = None, below_only: bool = False
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Refined crest, upper and lower edges of a band, per column (rows), on the scanner's
     frames: a tissue boundary echoes specularly, centred on the boundary, so a band's edges
@@ -868,7 +869,9 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     before it falls to halfway between the crest and the darkest grey within ``reach``.
     An interface (a single echo) has both edges at its crest. The band's extent is read on
     the grey levels ``S``, the echoes' positions on the envelope ``E`` (on a log-compressed
-    display an echo's maximum is pulled toward the brighter tissue beside it)."""
+    display an echo's maximum is pulled toward the brighter tissue beside it).
+    ``below_only``: where the line is seen is judged against the tissue below it only (the
+    skin's echo, whose other side is the probe face and the skin itself)."""
     H, W = S.shape
     top, bot, ref = np.full(W, np.nan), np.full(W, np.nan), np.full(W, np.nan)
     bp = _band_profiles(S, crest, scale, reach, E)
@@ -912,7 +915,7 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         warnings.simplefilter("ignore", RuntimeWarning)  # a column whose side is off the image
         lo_side = np.nanmean(env[:, :mid - search], axis=1)
         hi_side = np.nanmean(env[:, mid + search + 1:], axis=1)
-    tissue = np.fmax(lo_side, hi_side)
+    tissue = hi_side if below_only else np.fmax(lo_side, hi_side)
     stands = np.zeros(W, bool)
     stands[cols] = env[n, k] >= ECHO_RATIO * tissue
     stands = ndi.binary_closing(stands, np.ones(2 * int(round(EDGE_LATERAL * 2)) + 1, bool))
@@ -1093,7 +1096,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             if pulse is None:
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
             crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=not phantom,
-                                          pulse_sigma=pulse)
+                                          pulse_sigma=pulse, below_only=kind == "skin")
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
         else:

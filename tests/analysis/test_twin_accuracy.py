@@ -62,3 +62,23 @@ def test_thigh_fat_within_tolerance():
         t = truth["subcutaneous fat bottom"][c] - truth["subcutaneous fat top"][c]
         good += abs(_thickness(sl, spec) - t) <= TOL_MM
     assert good >= 2, f"{good} of {n}"
+
+
+def test_the_skin_line_is_followed_wherever_the_face_touches_the_skin():
+    """The skin's echo lies under the probe face: it is judged against the tissue below it
+    only, so it is kept over the whole contact (the panorama's fat outline needs it across
+    the frame), its lower edge where the twin's fat begins."""
+    model, spec = get_model("thigh"), ProbeSpec()
+    rng = np.random.default_rng(3)
+    for s in (-20.0, 5.0, 25.0):
+        img, truth, _ = render_frame(model, skin_pose(model, s), spec, rng)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            a = analyse(img, spec.spacing_mm, scan_subject="thigh")
+        skin = a.line("skin")
+        want = truth["subcutaneous fat top"] / spec.spacing_mm[0] - 0.5  # rows
+        contact = np.isfinite(want)
+        seen = np.isfinite(skin.bottom) & contact
+        assert seen.sum() >= 0.9 * contact.sum(), f"s = {s}: {seen.sum()} of {contact.sum()}"
+        err_mm = np.abs(skin.bottom[seen] - want[seen]) * spec.spacing_mm[0]
+        assert np.median(err_mm) <= 0.1
