@@ -204,10 +204,37 @@ def test_frames_without_a_pose_are_invalid_not_made_up(tmp_path, name):
     assert "Seq_Frame0005_Timestamp" not in header
 
 
+def test_a_gap_in_the_telemetry_is_no_z_not_an_interpolated_one(sweep, tmp_path):
+    tele = sweep / "telemetry.csv"
+    lines = tele.read_text().splitlines(keepends=True)
+    kept = [ln for ln in lines[1:] if not 1.15 < float(ln.split(",")[0]) < 1.75]
+    tele.write_text(lines[0] + "".join(kept))  # a 0.6 s hole in the guide's record
+    res = export_slicer(sweep, tmp_path / "a.seq.nrrd")
+    assert [f["index"] for f in res.invalid] == [3, 4, 5, 6, 7, 8]
+    assert {f["reason"] for f in res.invalid} == {"no telemetry z near its time"}
+    header, _ = _read(tmp_path / "a.seq.nrrd")
+    assert _frame_fields(header, 1)["ProbeToReferenceTransformStatus"] == "OK"
+    assert _frame_fields(header, 8)["ProbeToReferenceTransformStatus"] == "OK"
+
+
+def test_a_damaged_calibration_record_is_an_error(tmp_path):
+    record = calibration_record(off_nominal())
+    record["parameters"]["image_to_probe"]["rotation"] = [[1, 0], [0, 1]]
+    folder = write_sweep(tmp_path / "s", n=2, calibration=record)
+    with pytest.raises(SessionFormatError, match="device_calibration image_to_probe is damaged") \
+            as e:
+        export_slicer(folder, tmp_path / "a.seq.nrrd")
+    assert str(folder / "session.json") in str(e.value)
+    assert _no_output(tmp_path)
+
+
 def test_no_calibration_in_the_session_means_the_nominal_one_and_says_so(tmp_path):
+    without = calibration_record(off_nominal())
+    without["missing"] = ["image_to_probe"]
     for name, record, says in (("none", None, "the session records no calibration"),
                                ("nominal", {"source": "nominal", "parameters": {}},
-                                "no calibration file was in force")):
+                                "no calibration file was in force"),
+                               ("partial", without, "file in force had no probe calibration")):
         folder = write_sweep(tmp_path / name, n=3, calibration=record)
         res = export_slicer(folder, tmp_path / f"{name}.seq.nrrd")
         assert res.calibration["nominal"] and res.calibration["source"] == "nominal"
