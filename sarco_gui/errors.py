@@ -54,6 +54,11 @@ class SessionFormatError(SarcoError):
     """A session folder on disk is damaged or of an unknown format."""
 
 
+class CatalogError(SarcoError):
+    """The catalog of a sessions root (``catalog.sqlite``) cannot be used, or an action on it
+    (move to trash, restore, record an export) cannot be done; the message says which."""
+
+
 class TargetError(SarcoError):
     """A calibration target is not where a procedure needs it: a board not visible or too
     little of it seen, a cylinder that is not there."""

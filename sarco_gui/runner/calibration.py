@@ -26,6 +26,7 @@ from sarco_gui.engine.stops import Stopped
 from sarco_gui.records import FaultKind, Outcome
 from sarco_gui.store import calibration_file as cf_mod
 from sarco_gui.store.calibration_file import CalibrationFile
+from sarco_gui.store.registry import session_closed
 from sarco_gui.store.session import SessionWriter
 
 __all__ = ["CalibrationRun", "InForce", "SimOperator", "WindowOperator", "calibration_in_force",
@@ -261,6 +262,7 @@ def run_calibration(devs: DeviceSet, cfg: Config, out: Path, names, *,
         engine.run()
     finally:
         writer.close()
+        session_closed(out)  # the root's catalog, if it has one, lists the run now
     run = CalibrationRun(engine, list(engine.ctx.data.results))
     bias_at = [r.extra["bias_time_s"] for r in run.results if "bias_time_s" in r.extra]
     if devs.world is not None and bias_at:  # the zero drifts: the truth when it was measured

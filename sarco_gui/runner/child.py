@@ -183,6 +183,7 @@ def scan_child(conn, config, folder: Path, speed, subject: str, operator: str,
     from sarco_gui.engine.engine import ScanEngine  # noqa: PLC0415
     from sarco_gui.errors import SarcoError  # noqa: PLC0415
     from sarco_gui.runner.calibration import prepare  # noqa: PLC0415
+    from sarco_gui.store.registry import session_closed  # noqa: PLC0415
     from sarco_gui.store.session import SessionWriter  # noqa: PLC0415
 
     prepared: list = []
@@ -210,6 +211,7 @@ def scan_child(conn, config, folder: Path, speed, subject: str, operator: str,
             engine.run()
         finally:
             writer.close()
+            session_closed(folder)  # the root's catalog, if it has one, lists the scan now
 
     _serve(conn, folder, speed, f"session {folder}, subject {subject}", open_devices, run)
 

@@ -14,6 +14,7 @@ from sarco_gui.engine.procedures import scan_with_fit
 from sarco_gui.engine.steps import Step
 from sarco_gui.errors import SessionFormatError
 from sarco_gui.store.catalog import open_session
+from sarco_gui.store.registry import session_closed
 from sarco_gui.store.session import SessionWriter
 
 __all__ = ["reuse_fit", "run_scan"]
@@ -45,6 +46,7 @@ def run_scan(devs: DeviceSet, cfg: Config, out: Path, *, subject: str = "anonymo
         engine.run()
     finally:
         writer.close()
+        session_closed(out)  # the root's catalog, if it has one, lists the scan now
     return engine
 
 

@@ -24,7 +24,7 @@ from sarco_gui.store.ply import read_ply
 from sarco_gui.store.session import FRAME_COLUMNS, TELEMETRY_COLUMNS, is_recording
 
 __all__ = ["SessionData", "SessionInfo", "is_session_folder", "list_sessions", "live_state",
-           "open_session"]
+           "open_session", "parse_time", "read_folder", "sort_time"]
 
 _FINAL_STATES = ("done", "aborted", "fault", "emergency-stop")
 _TELEMETRY_FLOATS = [c for c in TELEMETRY_COLUMNS if c != "state"]
@@ -75,7 +75,13 @@ def _count_rows(path: Path) -> int | None:
 
 
 def _sort_key(info: SessionInfo) -> tuple[float, str]:
-    t = _parse_time(info.started_at)
+    return (sort_time(info), info.folder.name)
+
+
+def sort_time(info: SessionInfo) -> float:
+    """When a session started, as a POSIX time: ``started_at``, else the folder's stamp
+    (:func:`~sarco_gui.store.session.new_session_dir`), else the folder's mtime (0 if gone)."""
+    t = parse_time(info.started_at)
     if t is None:  # unknown start: the folder's stamp (new_session_dir), else its mtime
         t = _parse_stamp(info.folder.name)
     if t is None:
@@ -83,10 +89,11 @@ def _sort_key(info: SessionInfo) -> tuple[float, str]:
             t = info.folder.stat().st_mtime
         except OSError:
             t = 0.0
-    return (t, info.folder.name)
+    return t
 
 
-def _parse_time(iso: str) -> float | None:
+def parse_time(iso: str) -> float | None:
+    """An ISO 8601 time (with or without its UTC offset) as a POSIX time; None if it is not one."""
     if not iso:
         return None
     for fmt in ("%Y-%m-%dT%H:%M:%S%z", "%Y-%m-%dT%H:%M:%S"):
@@ -115,12 +122,18 @@ def simulated_phantom(meta: dict) -> str | None:
 
 
 def _info(folder: Path) -> SessionInfo | None:
+    return read_folder(folder)[0]
+
+
+def read_folder(folder: Path) -> tuple[SessionInfo | None, dict]:
+    """A session folder's browser row (None: not a session folder) and its ``session.json`` as
+    read (``{}`` when it is missing or damaged: the row says so)."""
     meta_path = folder / "session.json"
     if not meta_path.is_file():
         if not is_session_folder(folder):
-            return None
+            return None, {}
         return SessionInfo(folder, "", "", "", "", "unreadable", "", _count_rows(
-            folder / "frames.csv") or 0, None, f"{meta_path}: session.json is missing")
+            folder / "frames.csv") or 0, None, f"{meta_path}: session.json is missing"), {}
     problem = None
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
@@ -130,7 +143,7 @@ def _info(folder: Path) -> SessionInfo | None:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return SessionInfo(folder, "", "", "", "", "unreadable", "",
                            _count_rows(folder / "frames.csv") or 0, None,
-                           f"{meta_path}: damaged session.json ({msg})")
+                           f"{meta_path}: damaged session.json ({msg})"), {}
     state = str(meta.get("state", ""))
     reason = str(meta.get("reason", "") or "")
     if state == "running":
@@ -148,7 +161,7 @@ def _info(folder: Path) -> SessionInfo | None:
                        started_at=str(meta.get("started_at") or ""),
                        subject=str(meta.get("subject") or ""),
                        operator=str(meta.get("operator") or ""), state=state, reason=reason,
-                       n_frames=n, phantom=phantom, problem=problem)
+                       n_frames=n, phantom=phantom, problem=problem), meta
 
 
 def list_sessions(root: Path) -> list[SessionInfo]:
