@@ -108,16 +108,49 @@ def test_the_group_needs_a_kind_and_takes_new_ones(sweep, tmp_path, capsys, monk
     err = capsys.readouterr().err
     assert e.value.code == 2 and "KIND" in err and err.count("\n") == 1
 
-    def add_action(actions):  # what another engineer's cli/export_csv.py would add
-        p = actions.add_parser("csv", help="frames as CSV")
+    def add_action(actions):  # what another engineer's new kind would add
+        p = actions.add_parser("frames-csv", help="frames as CSV")
         p.add_argument("session")
         p.set_defaults(func=lambda args: print(f"csv of {args.session}") or 0)
 
     monkeypatch.setattr(export, "ACTIONS", export.ACTIONS + (
         types.SimpleNamespace(add_action=add_action),))
-    rc, out, _ = run(["export", "csv", sweep], capsys)
+    rc, out, _ = run(["export", "frames-csv", sweep], capsys)
     assert rc == 0 and out == f"csv of {sweep}\n"
     rc, out, _ = run(["export", "slicer", sweep, "--out", tmp_path / "b.seq.nrrd", "--json"],
                      capsys)
     assert rc == 0 and json.loads(out)["n_frames"] == 10
     assert np.isfinite(json.loads(out)["timestamps_s"]).all()
+
+
+def test_export_csv_writes_every_operators_measurements_and_audits_it(tmp_path, capsys):
+    import csv as _csv
+
+    from sarco_gui.store.measurements import MeasurementBook
+    from sarco_gui.store.registry import Registry
+    from tests.layered import SPACING, write_session
+
+    root = tmp_path / "sessions"
+    root.mkdir()
+    s = write_session(root / "s", n_frames=4)
+    for op, y in (("op A", 30.0), ("op B", 31.0)):
+        MeasurementBook(s, op).add("rectus femoris", 2, "frames/frame_000002.png", 0.0,
+                                   (40.0, 4.0), (40.0, y), SPACING)
+    out = tmp_path / "m.csv"
+    assert main(["export", "csv", str(s), "--out", str(out), "--operator", "Dr X",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["n_measurements"] == 2 and doc["operators"] == {"op A": 1, "op B": 1}
+    rows = list(_csv.DictReader(out.open()))
+    assert sorted(r["operator"] for r in rows) == ["op A", "op B"]
+    assert float(rows[0]["thickness_mm"]) > 0
+    reg = Registry.open(root)
+    try:
+        ev = [a for a in reg.audit() if a.action.startswith("export")]
+    finally:
+        reg.close()
+    assert ev and ev[-1].who == "Dr X" and "csv" in ev[-1].line()
+    assert main(["export", "csv", str(s), "--out", str(tmp_path / "m.txt")]) == 2
+    assert main(["export", "csv", str(tmp_path / "none"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("sarco: error:") for line in err)

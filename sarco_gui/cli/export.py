@@ -9,12 +9,51 @@ report, CSV) is a module of its own named in :data:`ACTIONS`; nothing else here 
 
 from __future__ import annotations
 
-from sarco_gui.cli import export_slicer
+import getpass
+import sys
+from pathlib import Path
 
-__all__ = ["ACTIONS", "add_parser"]
+from sarco_gui.cli import export_csv, export_slicer
+
+__all__ = ["ACTIONS", "add_operator", "add_parser", "audited"]
 
 # the modules whose add_action(actions) adds an export kind, in the order `--help` lists them
-ACTIONS = (export_slicer,)
+ACTIONS = (export_slicer, export_csv)
+
+
+def add_operator(p) -> None:
+    """The ``--operator`` option every export kind takes: who exported, for the audit."""
+    p.add_argument("--operator", metavar="NAME", default=None,
+                   help="who is exporting, for the catalog's audit trail (default: the "
+                        "login name)")
+
+
+def audited(args, session: Path, kind: str, destination, run):
+    """Run the export ``run()`` and record it in the sessions folder's audit trail
+    (``store.registry.record_export``): done, or failed with the error, which is raised
+    again. A journal that cannot be written is a warning line: the export stays done."""
+    from sarco_gui.errors import CatalogError, SarcoError  # noqa: PLC0415
+    from sarco_gui.store.registry import record_export  # noqa: PLC0415
+
+    who = (getattr(args, "operator", None) or getpass.getuser() or "unknown").strip()
+
+    def note(outcome: str, details: dict) -> None:
+        if not Path(session).is_dir():
+            return  # not a session: the error says so; there is nothing to audit
+        try:
+            record_export(session, kind=kind, destination=destination, operator=who,
+                          outcome=outcome, details=details)
+        except CatalogError as exc:
+            print(f"sarco: warning: the export was not recorded in the audit trail: {exc}",
+                  file=sys.stderr)
+
+    try:
+        res = run()
+    except SarcoError as exc:
+        note("failed", {"error": str(exc)})
+        raise
+    note("done", {})
+    return res
 
 
 def add_parser(sub) -> None:

@@ -38,6 +38,9 @@ def add_action(actions) -> None:
                    help="leave out the frames without a pose (3D Slicer ignores the INVALID "
                         "status and would place them at the identity)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    from sarco_gui.cli.export import add_operator  # noqa: PLC0415
+
+    add_operator(p)
     p.set_defaults(func=cmd_export_slicer)
 
 
@@ -77,8 +80,11 @@ def cmd_export_slicer(args: argparse.Namespace) -> int:
 
     bar = not args.json and sys.stderr.isatty()
     try:
-        res = export_slicer(args.session, args.out, progress=_progress_printer(not args.json),
-                            tracked_only=args.tracked_only)
+        from sarco_gui.cli.export import audited  # noqa: PLC0415
+
+        res = audited(args, args.session, "slicer", args.out, lambda: export_slicer(
+            args.session, args.out, progress=_progress_printer(not args.json),
+            tracked_only=args.tracked_only))
     finally:
         if bar:
             sys.stderr.write("\n")

@@ -1,0 +1,71 @@
+"""``sarco export csv``: a session's measurements as CSV for a spreadsheet or statistics.
+
+    sarco export csv SESSION --out FILE.csv [--operator NAME] [--json]
+
+One row per current measurement of every operator (the measurement book replayed: what the
+review window shows, undone edits undone), the columns of
+:data:`sarco_gui.store.measurements.CSV_COLUMNS`; written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+
+__all__ = ["add_action", "cmd_export_csv"]
+
+
+def add_action(actions) -> None:
+    from sarco_gui.cli.export import add_operator  # noqa: PLC0415
+
+    p = actions.add_parser(
+        "csv", help="the session's measurements as CSV",
+        description="Write every current measurement of the session (every operator's, the "
+        "automatic ones included, each marked by its operator) as one CSV row: site, label, "
+        "operator, frame, θ, thickness in mm, the two points in pixels, the pixel spacing "
+        "and when it was made. docs/session-format.md has the columns.")
+    p.add_argument("session", metavar="SESSION", type=Path, help="session folder")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.csv",
+                   help="the CSV file to write (replaced if it exists)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_operator(p)
+    p.set_defaults(func=cmd_export_csv)
+
+
+def cmd_export_csv(args: argparse.Namespace) -> int:
+    from sarco_gui.cli.export import audited  # noqa: PLC0415
+    from sarco_gui.errors import SarcoError  # noqa: PLC0415
+    from sarco_gui.store.catalog import is_session_folder  # noqa: PLC0415
+    from sarco_gui.store.measurements import export_csv, read_measurements  # noqa: PLC0415
+
+    session, out = Path(args.session), Path(args.out)
+
+    def run():
+        if not session.is_dir() or not is_session_folder(session):
+            raise SarcoError(f"{session}: not a session folder")
+        if out.suffix.lower() != ".csv":
+            raise SarcoError(f"{out}: give a file name ending in .csv")
+        if not out.parent.is_dir():
+            raise SarcoError(f"{out.parent}: no such folder")
+        ms, problems = read_measurements(session)
+        try:
+            export_csv(ms, out)
+        except OSError as exc:
+            raise SarcoError(f"{out}: cannot be written ({exc.strerror or exc})") from None
+        return ms, problems
+
+    ms, problems = audited(args, session, "csv", out, run)
+    by_op = Counter(m.operator for m in ms)
+    if args.json:
+        print(json.dumps({"session": str(session), "file": str(out),
+                          "n_measurements": len(ms), "operators": dict(by_op),
+                          "sites": dict(Counter(m.site for m in ms)),
+                          "problems": problems}, indent=2))
+        return 0
+    ops = ", ".join(f"{n} by {op}" for op, n in sorted(by_op.items())) or "none recorded yet"
+    print(f"{out}: {len(ms)} measurements of {session} ({ops})")
+    for p in problems:
+        print(f"  warning: {p}")
+    return 0
