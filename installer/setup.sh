@@ -98,11 +98,13 @@ EOF
 # --- System packages --------------------------------------------------------------------------
 # Runtime: libusb for pyrealsense2 and open3d; GL/EGL, fontconfig, dbus, xkbcommon and the xcb set
 # for Qt's xcb platform plugin. Test: Xvfb and Mesa for the OpenGL views (shellcheck comes
-# from PyPI, with the test extras).
+# from PyPI, with the test extras); Orthanc (a real PACS for the DICOM send tests), dicom3tools
+# (dciodvfy, dcentvfy: the DICOM validator the export tests run) and openssl (the TLS tests'
+# certificates).
 runtime_pkgs=(libusb-1.0-0 libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-randr0
   libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libx11-xcb1)
-test_pkgs=(xvfb xauth libgl1-mesa-dri)
+test_pkgs=(xvfb xauth libgl1-mesa-dri orthanc dicom3tools openssl)
 if ! "$PY" -c "import ensurepip, venv" >/dev/null 2>&1; then
   runtime_pkgs+=(python3-venv)
 fi
@@ -173,6 +175,9 @@ case "$mode" in
     # bytecode caching off (PYTHONDONTWRITEBYTECODE, set on some machines) each one compiles the
     # package again, 1.2 s apiece; compile it once, on both cores, and let them read it.
     unset PYTHONDONTWRITEBYTECODE
+    # the tools installed above must be there: a DICOM test that cannot find Orthanc or
+    # dciodvfy fails here instead of skipping (tests/orthanc.py)
+    export SARCO_REQUIRE_DICOM_TOOLS=1
     "$VENV/bin/python" -m compileall -q -j 0 sarco_gui tests benchmarks >/dev/null
     # one worker per core, each test file on one worker (its session fixtures built once);
     # SARCO_TEST_WORKERS=0 runs everything in this process

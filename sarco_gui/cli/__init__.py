@@ -8,7 +8,8 @@ never to the terminal.
 
 The commands live in this package's modules: ``scans`` (capture, fit, scan), ``devices``
 (devices, conformance), ``sessions`` (session summary and stats), ``stats`` (reliability of a
-table of raters' values); ``common`` holds what they
+table of raters' values), ``export`` (a session in another format: ``export_dicom``), ``send``
+(a session to a PACS); ``common`` holds what they
 share (the configuration and devices of a command, the progress printer).
 """
 
@@ -20,7 +21,7 @@ import sys
 from pathlib import Path
 
 from sarco_gui import __version__
-from sarco_gui.cli import calibrate, measure
+from sarco_gui.cli import calibrate, export, measure, send
 from sarco_gui.cli.common import FAULT_CHOICES, _camera_args, _device_args
 from sarco_gui.cli.devices import cmd_conformance, cmd_devices
 from sarco_gui.cli.scans import cmd_capture, cmd_fit, cmd_scan, format_fit_table
@@ -138,6 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     calibrate.add_parsers(sub, _device_args)
     measure.add_parser(sub)
+    export.add_parser(sub)
+    send.add_parser(sub)
 
     ses = sub.add_parser("session", help="inspect saved sessions")
     ses_sub = ses.add_subparsers(dest="session_command", metavar="ACTION", parser_class=_Parser)
