@@ -291,7 +291,7 @@ def _base_dataset(ident: StudyIdentity, *, sop_class: str, sop_uid: str, series_
     ds.SeriesInstanceUID = series_uid
     ds.SeriesNumber = series_number
     ds.SeriesDescription = series_description
-    if modality != "SR":
+    if modality not in ("SR", "DOC"):  # image series only
         if ident.laterality is not None:
             ds.Laterality = ident.laterality
         if ident.operator:
@@ -928,7 +928,12 @@ def deidentify(ds, uid_map: dict[str, str], *, patient_id: str = "",
             uid_map[old] = _random_uid()
         return uid_map[old]
 
+    local_meanings = {code: meaning for code, meaning in SITE_CODES.values()}
+
     def walk(d) -> None:
+        if d.get("CodingSchemeDesignator") == LOCAL_SCHEME and "CodeMeaning" in d:
+            # a custom site's meaning carries the label a person typed: the code's own
+            d.CodeMeaning = local_meanings.get(str(d.get("CodeValue", "")), "removed")
         safe_blocks = set()
         for tag in [e.tag for e in d]:
             elem = d[tag]
@@ -1004,7 +1009,7 @@ def _dummy(elem, names: dict[str, str]) -> str:
         return _DUMMY_TIME
     if elem.VR == "PN":
         key = str(elem.value)
-        names.setdefault(key, f"operator {len(names) + 1}")
+        names.setdefault(key, _pn(f"operator {len(names) + 1}"))
         return names[key]
     return "removed"
 

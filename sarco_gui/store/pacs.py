@@ -308,6 +308,8 @@ def send_files(paths: Sequence[Path], pacs: PacsAddress, *, retries: int = 2,
                progress: Callable[[int, int, str], None] | None = None) -> SendReport:
     """C-STORE every file of ``paths`` (see the module). Raises PacsError when nothing could
     be sent at all (unreachable, rejected); otherwise the report says what was stored."""
+    if not paths:
+        raise PacsError(f"{pacs}: nothing to send")
     report = SendReport(pacs=str(pacs))
     heads = []
     for p in paths:
