@@ -178,8 +178,18 @@ def _probe(pacs: PacsAddress, timeout: float) -> None:
     """A TCP connection, to name why a PACS cannot be reached (refused, no route, no such
     host, time-out) — pynetdicom only says that it could not connect."""
     try:
-        with socket.create_connection((pacs.host, pacs.port), timeout=timeout):
-            pass
+        with socket.create_connection((pacs.host, pacs.port), timeout=timeout) as sock:
+            if pacs.tls is not None:  # the handshake alone, to name why it fails
+                ctx = pacs.tls.context()
+                with ctx.wrap_socket(sock, server_hostname=pacs.host):
+                    pass
+    except ssl.SSLCertVerificationError as exc:
+        raise PacsError(f"{pacs}: the TLS handshake failed: the PACS's certificate is not "
+                        f"trusted ({exc.verify_message}; --tls-ca names what to trust)") \
+            from None
+    except ssl.SSLError as exc:
+        raise PacsError(f"{pacs}: the TLS handshake failed ({_ssl_reason(exc)}); does the "
+                        "PACS speak TLS on this port?") from None
     except socket.gaierror as exc:
         raise _Unreachable(f"the host {pacs.host!r} is not known ({exc.strerror})",
                            permanent=True) from None
@@ -244,10 +254,10 @@ def _associate(pacs: PacsAddress, sop_classes: Sequence[str]):
         raise PacsError(f"{pacs}: the PACS accepted none of the SOP classes offered "
                         f"({', '.join(_name(u) for u in dict.fromkeys(sop_classes))})")
     if pacs.tls is not None:
-        raise PacsError(f"{pacs}: no association: the TLS handshake failed or the PACS "
-                        "does not speak TLS on this port (see the log)")
+        raise PacsError(f"{pacs}: no association: the PACS ended the TLS connection (does "
+                        "it want a client certificate, --tls-cert, that it trusts?)")
     raise _Unreachable("the connection was accepted but no association came of it (not a "
-                       "DICOM port, or the PACS aborted)")
+                       "DICOM port, a port that wants TLS, or the PACS aborted)")
 
 
 def _name(uid: str) -> str:
