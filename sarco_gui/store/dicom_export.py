@@ -167,7 +167,10 @@ def identity_from_session(meta: dict, folder: Path | None = None) -> StudyIdenti
     what = f" (simulated {phantom})" if phantom else ""
     # a thigh is paired (which one is not recorded: empty); a phantom block is not (absent)
     laterality = None if phantom and phantom != "thigh" else ""
-    return StudyIdentity(patient_id=subject[:64], patient_name=subject,
+    # "anonymous" (the scan's default) is no one in particular: as a patient ID it would put
+    # every anonymous session under one patient in a PACS; each session is its own
+    patient_id = subject if subject != "anonymous" else f"anonymous-{session_id}"
+    return StudyIdentity(patient_id=patient_id[:64], patient_name=subject,
                          study_id=session_id[:16], accession_number="",
                          study_description=f"Sarcopenia ultrasound scan{what}",
                          started=_parse_started(meta.get("started_at")),
@@ -389,10 +392,10 @@ def _check_spacing(session) -> tuple[float, float]:
     return sp
 
 
-def _frame_time_vector(t_s: np.ndarray) -> list[str]:
+def _frame_time_vector(t_s: np.ndarray, where: Path) -> list[str]:
     dt = np.diff(t_s) * 1000.0
     if np.any(~np.isfinite(dt)) or np.any(dt < 0):
-        raise DicomExportError("frames.csv: the frames' times are not increasing")
+        raise DicomExportError(f"{where}: the frames' times (t_s) are not increasing")
     vals = ["0"] + [_ds(v) for v in dt]
     if sum(len(v) + 1 for v in vals) > 65534:
         raise DicomExportError(f"{len(vals)} frames are too many for one image: "
@@ -469,7 +472,7 @@ def _ultrasound_dataset(session, ident: StudyIdentity, stack: np.ndarray, rows: 
     ds.PixelRepresentation = 0
     ds.NumberOfFrames = n
     ds.FrameIncrementPointer = pydicom.tag.Tag("FrameTimeVector")
-    ds.FrameTimeVector = _frame_time_vector(t_s)
+    ds.FrameTimeVector = _frame_time_vector(t_s, session.folder / "frames.csv")
     if n > 1:
         med = float(np.median(np.diff(t_s)))
         if med > 0:
@@ -1138,9 +1141,12 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
     del stack
 
     if deidentify_files:
+        # the basic profile's Z allows a dummy: one per export, random (nothing links two
+        # exports of the same subject), so a research PACS keeps sessions apart
+        dummy = f"DEID-{uuid.uuid4().hex[:12].upper()}"
         uid_map: dict[str, str] = {}
         for _kind, ds, _n in datasets:
-            deidentify(ds, uid_map)
+            deidentify(ds, uid_map, patient_id=dummy, patient_name=_pn(dummy))
     study_uid = str(us.StudyInstanceUID)
 
     created = _prepare_out(out)

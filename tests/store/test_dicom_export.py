@@ -229,6 +229,8 @@ def test_a_deidentified_export_carries_none_of_the_profiles_identifying_attribut
     started = dt.datetime.fromisoformat(meta["started_at"].replace("+0000", "+00:00"))
     secrets = [SUBJECT, OPERATOR, CLINICIAN, "Smith", "Jane", meta["session_id"],
                started.strftime("%Y%m%d")]
+    dummy = pydicom.dcmread(deidentified.files[0].path).PatientID
+    assert dummy.startswith("DEID-") and len(dummy) == 17
     original_uids = set()
     for f in exported.files:
         original_uids |= {str(e.value) for e in _elements(pydicom.dcmread(f.path))
@@ -236,12 +238,14 @@ def test_a_deidentified_export_carries_none_of_the_profiles_identifying_attribut
     for f in deidentified.files:
         ds = read_strict(f.path)
         assert ds.PatientIdentityRemoved == "YES"
+        # the profile's Z, as a dummy: one random research ID for the whole export
+        assert ds.PatientID == dummy and str(ds.PatientName) == dummy + "^"
         assert "113100" in [c.CodeValue for c in ds.DeidentificationMethodCodeSequence]
         for e in _elements(ds):
             action = BASIC_PROFILE.get(e.keyword)
             if action == "X":
                 pytest.fail(f"{f.path.name}: {e.keyword} should have been removed")
-            if action == "Z":
+            if action == "Z" and e.keyword not in ("PatientID", "PatientName"):
                 assert e.value in ("", None), f"{f.path.name}: {e.keyword} = {e.value!r}"
             if e.VR in ("DA", "DT") and e.value:
                 assert str(e.value).startswith("1900"), f"{f.path.name}: {e.keyword}"
@@ -412,3 +416,20 @@ def test_a_full_disk_leaves_nothing_that_looks_exported(tmp_path, small_disk, ca
     with pytest.raises(DicomExportError, match="disk is full"):
         export_session(big, out)
     assert out.is_dir() and list(out.iterdir()) == []
+
+
+def test_identifiers_come_from_session_json_and_anonymous_sessions_stay_apart():
+    from sarco_gui.store.dicom_export import identity_from_session
+
+    meta = {"subject": "P-017", "session_id": "1a2b3c4d5e6f", "operator": "op",
+            "started_at": "2026-12-20T10:15:00+0100", "simulated": {"phantom": "bean-curd"}}
+    ident = identity_from_session(meta)
+    assert (ident.patient_id, ident.patient_name, ident.study_id) == ("P-017", "P-017",
+                                                                     "1a2b3c4d5e6f")
+    assert ident.started.utcoffset() == dt.timedelta(hours=1)
+    assert ident.laterality is None  # a phantom block is not a paired body part
+    a = identity_from_session({**meta, "subject": "anonymous"})
+    b = identity_from_session({**meta, "subject": "anonymous", "session_id": "ffff"})
+    assert a.patient_id == "anonymous-1a2b3c4d5e6f" != b.patient_id
+    with pytest.raises(DicomExportError, match="no session_id"):
+        identity_from_session({"subject": "x"})

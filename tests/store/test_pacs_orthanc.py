@@ -79,7 +79,8 @@ def test_a_deidentified_send_and_an_export_folder(orthanc, session, tmp_path, ca
     us = orthanc.instance(report["files"][0]["sop_instance_uid"])
     tags = orthanc.get(f"/instances/{us}/simplified-tags")
     assert tags["PatientIdentityRemoved"] == "YES"
-    assert tags["PatientID"] == "" and tags["PatientName"] == "" and tags["StudyID"] == ""
+    assert tags["PatientID"].startswith("DEID-") and tags["StudyID"] == ""
+    assert tags["PatientName"] == tags["PatientID"] + "^"
     assert int(tags["NumberOfFrames"]) == 12
     # an export folder is sent as it is
     res = export_session(session, tmp_path / "dicom")
@@ -87,7 +88,7 @@ def test_a_deidentified_send_and_an_export_folder(orthanc, session, tmp_path, ca
     out = capsys.readouterr().out
     assert "3 of 3 files stored" in out
     assert orthanc.instance(res.files[0].sop_instance_uid) is not None
-    assert len(orthanc.get("/patients")) == 2  # the pseudonymised one and the empty one
+    assert len(orthanc.get("/patients")) == 2  # the pseudonymised one and the research ID
 
 
 def test_an_association_orthanc_rejects_is_one_line(orthanc, session, tmp_path, capsys):
