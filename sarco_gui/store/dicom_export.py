@@ -297,6 +297,8 @@ def _base_dataset(ident: StudyIdentity, *, sop_class: str, sop_uid: str, series_
     if modality not in ("SR", "DOC"):  # image series only
         if ident.laterality is not None:
             ds.Laterality = ident.laterality
+        else:  # an unpaired body part (a phantom block): said, so Laterality is not required
+            ds.ImageLaterality = "U"
         if ident.operator:
             ds.OperatorsName = _pn(ident.operator)
     # General Equipment

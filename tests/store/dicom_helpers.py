@@ -27,10 +27,11 @@ DCIODVFY = shutil.which("dciodvfy")
 DCENTVFY = shutil.which("dcentvfy")
 
 
-def session_with_results(folder: Path, n_frames: int = 12, panorama: bool = True) -> Path:
+def session_with_results(folder: Path, n_frames: int = 12, panorama: bool = True,
+                         phantom: str = "thigh") -> Path:
     from sarco_gui.store.measurements import MeasurementBook
 
-    write_session(folder, n_frames)
+    write_session(folder, n_frames, phantom=phantom)
     book = MeasurementBook(folder, CLINICIAN)
     book.add("rectus femoris", 2, "frames/frame_000002.png", -8.0, (40.0, 30.0),
              (40.0, 104.0), SPACING)

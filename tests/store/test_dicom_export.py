@@ -433,3 +433,15 @@ def test_identifiers_come_from_session_json_and_anonymous_sessions_stay_apart():
     assert a.patient_id == "anonymous-1a2b3c4d5e6f" != b.patient_id
     with pytest.raises(DicomExportError, match="no session_id"):
         identity_from_session({"subject": "x"})
+
+
+def test_a_phantom_session_says_its_body_part_is_unpaired_and_validates(tmp_path):
+    s = session_with_results(tmp_path / "bean", n_frames=10, phantom="bean-curd")
+    res = export_session(s, tmp_path / "out")
+    for f in res.files:
+        ds = read_strict(f.path)
+        if f.kind != "measurements":
+            assert ds.ImageLaterality == "U" and "Laterality" not in ds
+        errors, warnings = dciodvfy(f.path)
+        assert errors == [], f"{f.path.name}: {errors}"
+        assert unexpected(warnings) == [], f"{f.path.name}: {unexpected(warnings)}"
