@@ -53,7 +53,7 @@ import math
 import os
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -65,8 +65,7 @@ from sarco_gui.errors import SarcoError
 
 __all__ = ["DicomExport", "DicomExportError", "ExportedFile", "MANIFEST", "PRIVATE_CREATOR",
            "PRIVATE_GROUP", "StudyIdentity", "deidentify", "export_session",
-           "identity_from_session", "is_export_folder", "read_manifest",
-           "replace_identity"]
+           "identity_from_session", "is_export_folder", "read_manifest"]
 
 # --- SOP classes and names -------------------------------------------------------------------
 US_MULTIFRAME = "1.2.840.10008.5.1.4.1.1.3.1"
@@ -939,15 +938,9 @@ def deidentify(ds, uid_map: dict[str, str], *, patient_id: str = "",
         if d.get("CodingSchemeDesignator") == LOCAL_SCHEME and "CodeMeaning" in d:
             # a custom site's meaning carries the label a person typed: the code's own
             d.CodeMeaning = local_meanings.get(str(d.get("CodeValue", "")), "removed")
-        safe_blocks = set()
-        for tag in [e.tag for e in d]:
-            elem = d[tag]
-            if tag.is_private:
-                if tag.is_private_creator:
-                    if (tag.group, str(elem.value)) in _SAFE_PRIVATE:
-                        safe_blocks.add((tag.group, tag.element))
-                    continue
-                continue
+        # private blocks known to be safe, by (group, creator element)
+        safe_blocks = {(e.tag.group, e.tag.element) for e in d if e.tag.is_private_creator
+                       and (e.tag.group, str(e.value)) in _SAFE_PRIVATE}
         for tag in [e.tag for e in d]:
             elem = d[tag]
             if tag.is_private:
@@ -1203,8 +1196,4 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
                        study_instance_uid=study_uid, n_frames=int(us.NumberOfFrames),
                        skipped_frames=damaged, notes=notes)
 
-
-def replace_identity(ident: StudyIdentity, **kw) -> StudyIdentity:
-    """``ident`` with some fields replaced (the catalog's hospital ID, an accession number)."""
-    return replace(ident, **kw)
 
