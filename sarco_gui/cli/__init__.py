@@ -9,9 +9,9 @@ never to the terminal.
 The commands live in this package's modules: ``scans`` (capture, fit, scan), ``devices``
 (devices, conformance), ``sessions`` (session summary and stats), ``stats`` (reliability of a
 table of raters' values), ``export`` (the ``export`` group; one module per kind, such as
-``export_slicer``), ``catalog`` (the sessions folder's catalog and audit trail), ``panorama``;
-``common`` holds what they share (the configuration and devices of a command, the progress
-printer).
+``export_slicer``, ``export_dicom``), ``send`` (a session to a PACS), ``catalog`` (the
+sessions folder's catalog and audit trail), ``panorama``; ``common`` holds what they share
+(the configuration and devices of a command, the progress printer).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from sarco_gui import __version__
-from sarco_gui.cli import calibrate, catalog, export, measure, panorama
+from sarco_gui.cli import calibrate, catalog, export, measure, panorama, send
 from sarco_gui.cli.common import FAULT_CHOICES, _camera_args, _device_args
 from sarco_gui.cli.devices import cmd_conformance, cmd_devices
 from sarco_gui.cli.scans import cmd_capture, cmd_fit, cmd_scan, format_fit_table
@@ -142,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     measure.add_parser(sub)
     panorama.add_parser(sub)
     export.add_parser(sub)
+    send.add_parser(sub)
     catalog.add_parser(sub)
 
     ses = sub.add_parser("session", help="inspect saved sessions")
