@@ -9,6 +9,12 @@ append-only JSON Lines event log (docs/session-format.md). Each line is one even
 and the current state is the replay of the log. An operator's corner of the bean-curd block on a
 frame (where the review draws its 1, 3 and 5 mm guides) is a ``"corner"`` event in the same log.
 
+An operator's outline of a region on the session's panorama (a cross-sectional area, CSA) is an
+:class:`Outline`, kept in the same log by ``"outline"`` events (``"action"``: add, move, delete)
+and undone and redone on the same stack as the lines; the algorithm's outlines (``auto (csa
+…)``) are reviewed like its lines. :func:`read_measurements` returns the lines only, as before;
+:func:`read_outlines` the outlines.
+
 Automatic measurements (the algorithm of ``sarco_gui.analysis``) are measurements like any
 other, by the operator ``auto (<algorithm version>)`` (:func:`is_automatic`); a clinician never
 edits one in place: they *accept* it (their own measurement at its points, or at points they
@@ -33,9 +39,11 @@ from pathlib import Path
 from sarco_gui.errors import SessionFormatError
 from sarco_gui.store.csvfile import write_csv
 
-__all__ = ["AUTO_PREFIX", "CSV_COLUMNS", "GUIDE_OFFSETS_MM", "LOG_NAME", "SITES", "SITE_GROUPS",
-           "VERDICTS", "Corner", "Measurement", "MeasurementBook", "Review", "export_csv",
-           "is_automatic", "next_site", "read_measurements", "thickness_mm"]
+__all__ = ["AUTO_PREFIX", "CSV_COLUMNS", "GUIDE_OFFSETS_MM", "LOG_NAME", "OUTLINE_CSV_COLUMNS",
+           "REGIONS", "SITES", "SITE_GROUPS", "VERDICTS", "Corner", "Measurement",
+           "MeasurementBook", "Outline", "Review", "csa_csv_path", "export_csv",
+           "export_outlines_csv", "is_automatic", "next_site", "read_measurements",
+           "read_outlines", "region_key", "thickness_mm"]
 
 SITES = ("bean curd 1 mm", "bean curd 3 mm", "bean curd 5 mm", "subcutaneous fat",
          "rectus femoris", "vastus intermedius", "custom")
@@ -62,6 +70,12 @@ LOG_NAME = "measurements.jsonl"
 EVENTS = ("add", "move", "delete")
 CORNER = "corner"
 REVIEW = "review"
+OUTLINE = "outline"
+REGIONS = ("bean curd", "subcutaneous fat", "rectus femoris", "vastus intermedius", "custom")
+"""What an outline's area is of: the bean-curd block, the thigh's fat, rectus femoris and vastus
+intermedius (the automatic outlines' names, ``sarco_gui.analysis.csa.REGIONS``), and
+``custom`` with a free-text label."""
+POLYGON_DECIMALS = 4  # an outline's points are kept to 0.1 µm: its area is that of the file's
 VERDICTS = ("accept", "reject")
 AUTO_PREFIX = "auto ("
 """An operator named ``auto (<algorithm version>)`` is the automatic measurement, not a person
@@ -241,6 +255,86 @@ class Corner:
         return cls(frame, x, y, toward, operator)
 
 
+def _region(region: str) -> str:
+    if region not in REGIONS:
+        raise ValueError(f"unknown region {region!r}: expected one of {', '.join(REGIONS)}")
+    return region
+
+
+def _polygon(poly, *, check: bool) -> tuple[tuple[float, float], ...]:
+    """An outline's points as a tuple of (x, y) mm rounded to :data:`POLYGON_DECIMALS`;
+    ValueError (one line) for fewer than 3 points, non-finite ones — and, with ``check`` (a
+    new edit), an outline without area or one that crosses itself."""
+    from sarco_gui.analysis.polygon import deduplicated, polygon_problem  # noqa: PLC0415
+
+    try:
+        raw = [tuple(float(v) for v in p) for p in poly]
+        if any(len(p) != 2 for p in raw):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise ValueError("an outline is a list of (x, y) points in mm") from None
+    pts = [(round(x, POLYGON_DECIMALS), round(y, POLYGON_DECIMALS)) for x, y in raw]
+    if not all(math.isfinite(v) for p in pts for v in p):
+        raise ValueError("an outline's points must be finite numbers")
+    pts = deduplicated(pts)
+    if check:
+        problem = polygon_problem(pts)
+        if problem:
+            raise ValueError(problem)
+    elif len(pts) < 3:
+        raise ValueError(f"an outline needs at least 3 points, got {len(pts)}")
+    return tuple(pts)
+
+
+def _area_cm2(poly) -> float:
+    from sarco_gui.analysis.polygon import area_mm2  # noqa: PLC0415
+
+    return area_mm2(poly) / 100.0
+
+
+@dataclass(frozen=True)
+class Outline:
+    """One outline of a region on the session's panorama: a closed polygon in the robot
+    frame's scan plane (x, y mm; the first point is not repeated) and its area."""
+
+    id: str  # uuid4 hex
+    region: str  # one of REGIONS
+    label: str  # free text for the custom region, else ""
+    operator: str  # who drew it
+    polygon_mm: tuple[tuple[float, float], ...]
+    area_cm2: float  # the polygon's (shoelace), always recomputed from it
+    created_at: str
+    modified_at: str
+    panorama: str = ""  # the panorama it was drawn on (panorama.json built_at), if known
+
+    @property
+    def automatic(self) -> bool:
+        return is_automatic(self.operator)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["polygon_mm"] = [list(p) for p in self.polygon_mm]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Outline:
+        """Raises ValueError, KeyError or TypeError when ``d`` is not a valid outline (an
+        outline read back is not refused for crossing itself: nothing recorded is lost)."""
+        poly = _polygon(d["polygon_mm"], check=False)
+        o = cls(id=str(d["id"]), region=_region(d["region"]), label=str(d.get("label", "")),
+                operator=str(d["operator"]), polygon_mm=poly, area_cm2=_area_cm2(poly),
+                created_at=str(d["created_at"]), modified_at=str(d["modified_at"]),
+                panorama=str(d.get("panorama") or ""))
+        if not o.id:
+            raise ValueError("empty id")
+        return o
+
+
+def region_key(o: Outline) -> str:
+    """The region an outline counts for: custom regions are told apart by their label."""
+    return f"custom: {o.label}" if o.region == "custom" and o.label else o.region
+
+
 def _set_or_clear(state: dict | None, key, value) -> None:
     """A keyed record an event sets (``value``) or clears (None), kept in ``state`` (if the
     caller keeps that kind)."""
@@ -256,12 +350,15 @@ def _replay(path: Path, state: dict[str, Measurement], seq: dict[str, int],
             problems: list[str], offset: int = 0, line: int = 1, *,
             final: bool = True,
             corners: dict[tuple[str, int], Corner] | None = None,
-            reviews: dict[tuple[str, str], Review] | None = None) -> tuple[int, int, bool]:
+            reviews: dict[tuple[str, str], Review] | None = None,
+            outlines: dict[str, Outline] | None = None,
+            outline_seq: dict[str, int] | None = None) -> tuple[int, int, bool]:
     """Apply the events of ``path`` from byte ``offset`` (which starts line number ``line``).
 
     ``seq`` numbers the measurements in the order they first appear (the order of ``all()``).
     ``corners`` (when given) gets each operator's corner per frame, by (operator, frame index);
-    ``reviews`` each operator's verdict on an automatic measurement, by (operator, its id).
+    ``reviews`` each operator's verdict on an automatic measurement, by (operator, its id);
+    ``outlines`` the outlines by id (``outline_seq`` numbers them as ``seq`` the lines).
 
     Returns the new offset, the number of the line it starts, and whether the file ends in
     the middle of a line. With ``final`` a last line without its newline (the program was
@@ -293,6 +390,25 @@ def _replay(path: Path, state: dict[str, Measurement], seq: dict[str, int],
             if kind == REVIEW:
                 _set_or_clear(reviews, (str(ev["operator"]), str(ev["of"])),
                               Review.from_event(ev))
+                continue
+            if kind == OUTLINE:
+                action = ev["action"]
+                if action not in EVENTS:
+                    raise ValueError(f"unknown outline action {action!r}")
+                o = Outline.from_dict(ev["outline"])
+                if outlines is None:
+                    continue
+                if action == "add":
+                    outlines[o.id] = o
+                    if outline_seq is not None:
+                        outline_seq.setdefault(o.id, len(outline_seq))
+                elif o.id not in outlines:
+                    problems.append(f"{where}: outline {action} of unknown outline {o.id}; "
+                                    "skipped")
+                elif action == "move":
+                    outlines[o.id] = o
+                else:
+                    del outlines[o.id]
                 continue
             if kind not in EVENTS:
                 raise ValueError(f"unknown event {kind!r}")
@@ -328,9 +444,22 @@ def read_measurements(folder: str | Path) -> tuple[list[Measurement], list[str]]
     return _ordered(state, seq), problems
 
 
-def _ordered(state: dict[str, Measurement], seq: dict[str, int]) -> list[Measurement]:
+def _ordered(state: dict, seq: dict[str, int]) -> list:
     """In the order they were first placed."""
     return sorted(state.values(), key=lambda m: seq[m.id])
+
+
+def read_outlines(folder: str | Path) -> tuple[list[Outline], list[str]]:
+    """The outlines of a session folder (replay of its log), in the order they were first
+    drawn, and the problems met (the same as :func:`read_measurements`'s)."""
+    state: dict[str, Measurement] = {}
+    outlines: dict[str, Outline] = {}
+    seq: dict[str, int] = {}
+    oseq: dict[str, int] = {}
+    problems: list[str] = []
+    _replay(Path(folder) / LOG_NAME, state, seq, problems, outlines=outlines,
+            outline_seq=oseq)
+    return _ordered(outlines, oseq), problems
 
 
 class MeasurementBook:
@@ -357,9 +486,12 @@ class MeasurementBook:
         self._seq: dict[str, int] = {}
         self._corners: dict[tuple[str, int], Corner] = {}
         self._reviews: dict[tuple[str, str], Review] = {}
+        self._outlines: dict[str, Outline] = {}
+        self._oseq: dict[str, int] = {}
         self._offset, self._line, _ = _replay(self.path, self._state, self._seq,
                                               self.problems, corners=self._corners,
-                                              reviews=self._reviews)
+                                              reviews=self._reviews, outlines=self._outlines,
+                                              outline_seq=self._oseq)
         # each entry: one edit, the changes it made, each (before, after) of one measurement
         # or one review; None for "did not exist"
         self._undo: list[tuple[_Change, ...]] = []
@@ -389,12 +521,14 @@ class MeasurementBook:
         return self._corners.get((self.operator, int(frame_index)))
 
     def review(self, mid: str) -> Review | None:
-        """This operator's standing verdict on the automatic measurement ``mid``: None while
-        they have not reviewed it — or when the measurement their accept created has since
-        been deleted (then the automatic line waits for their verdict again)."""
+        """This operator's standing verdict on the automatic measurement (or outline) ``mid``:
+        None while they have not reviewed it — or when the measurement (outline) their accept
+        created has since been deleted (then the automatic one waits for their verdict
+        again)."""
         self._sync()
         r = self._reviews.get((self.operator, mid))
-        if r is not None and r.verdict == "accept" and r.accepted_as not in self._state:
+        if r is not None and r.verdict == "accept" and r.accepted_as not in self._state \
+                and r.accepted_as not in self._outlines:  # (an outline's accept: an outline)
             return None
         return r
 
@@ -402,6 +536,18 @@ class MeasurementBook:
         """Every operator's verdicts (as the log has them)."""
         self._sync()
         return list(self._reviews.values())
+
+    def outlines(self) -> list[Outline]:
+        """Every operator's outlines, in the order they were first drawn."""
+        self._sync()
+        return _ordered(self._outlines, self._oseq)
+
+    def get_outline(self, oid: str) -> Outline:
+        self._sync()
+        try:
+            return self._outlines[oid]
+        except KeyError:
+            raise KeyError(f"no outline with id {oid}") from None
 
     @property
     def can_undo(self) -> bool:
@@ -518,6 +664,104 @@ class MeasurementBook:
         self._append({"event": CORNER, "cause": "edit", "at": _now(), "operator": self.operator,
                       "frame_index": int(frame_index), "corner": None})
 
+    # --- outlines (CSA) ------------------------------------------------------------------------
+    def add_outline(self, region: str, polygon_mm, label: str = "",
+                    panorama: str = "") -> Outline:
+        """Record a new outline of ``region`` (a closed polygon of (x, y) mm in the robot
+        frame's scan plane); raises ValueError (one line) for an unknown region, a label on a
+        region that is not custom, fewer than 3 points, no area or an outline crossing
+        itself. One edit for undo."""
+        o = self._new_outline(region, polygon_mm, label, panorama)
+        self._sync()
+        self._append(self._outline_event("add", "edit", o))
+        self._edited(None, o)
+        return o
+
+    def add_outlines(self, items) -> list[Outline]:
+        """Record many outlines with one write (``items``: dicts of :meth:`add_outline`'s
+        arguments): the algorithm's outlines of a panorama. One edit for undo; nothing is
+        written if any item is refused (ValueError)."""
+        os_ = [self._new_outline(**item) for item in items]
+        if not os_:
+            return []
+        self._sync()
+        self._append_all([self._outline_event("add", "edit", o) for o in os_])
+        self._undo.append(tuple((None, o) for o in os_))
+        self._redo.clear()
+        return os_
+
+    def move_outline(self, oid: str, polygon_mm) -> Outline:
+        """Give an outline new points (its vertices moved, a point added or taken away); its
+        area is recomputed. The same refusals as :meth:`add_outline`."""
+        poly = _polygon(polygon_mm, check=True)
+        old = self._editable_outline(oid)
+        new = replace(old, polygon_mm=poly, area_cm2=_area_cm2(poly), modified_at=_now())
+        self._append(self._outline_event("move", "edit", new))
+        self._edited(old, new)
+        return new
+
+    def delete_outline(self, oid: str) -> None:
+        old = self._editable_outline(oid)
+        self._append(self._outline_event("delete", "edit", old))
+        self._edited(old, None)
+
+    def accept_outline(self, oid: str, polygon_mm=None) -> Outline:
+        """Accept the automatic outline ``oid``: this operator's own outline of the same region
+        at its points (or at ``polygon_mm``: the outline edited), and a ``review`` event that
+        says so; the automatic outline is left as it was. One edit for undo."""
+        auto = self._reviewable_outline(oid)
+        poly = auto.polygon_mm if polygon_mm is None else _polygon(polygon_mm, check=True)
+        now = _now()
+        o = replace(auto, id=uuid.uuid4().hex, operator=self.operator, polygon_mm=poly,
+                    area_cm2=_area_cm2(poly), created_at=now, modified_at=now)
+        r = Review(oid, self.operator, "accept", o.id)
+        self._append_all([self._outline_event("add", "edit", o), r.to_event("edit")])
+        self._edited(None, o, (None, r))
+        return o
+
+    def reject_outline(self, oid: str) -> Review:
+        """Reject the automatic outline ``oid`` (a ``review`` event; it is left as it was)."""
+        self._reviewable_outline(oid)
+        r = Review(oid, self.operator, "reject", None)
+        self._append(r.to_event("edit"))
+        self._edited(None, None, (None, r))
+        return r
+
+    def _new_outline(self, region: str, polygon_mm, label: str = "",
+                     panorama: str = "") -> Outline:
+        _region(region)
+        label = str(label).strip()
+        if label and region != "custom":
+            raise ValueError(f"a label is only for the custom region, not {region!r}")
+        poly = _polygon(polygon_mm, check=True)
+        now = _now()
+        return Outline(id=uuid.uuid4().hex, region=region, label=label, operator=self.operator,
+                       polygon_mm=poly, area_cm2=_area_cm2(poly), created_at=now,
+                       modified_at=now, panorama=str(panorama or ""))
+
+    def _editable_outline(self, oid: str) -> Outline:
+        o = self.get_outline(oid)
+        if o.automatic and not is_automatic(self.operator):
+            raise ValueError(f"an automatic outline ({o.operator}) is not edited: accept it "
+                             "(as it is or edited) or reject it")
+        return o
+
+    def _reviewable_outline(self, oid: str) -> Outline:
+        auto = self.get_outline(oid)
+        if not auto.automatic:
+            raise ValueError(f"only automatic outlines are accepted or rejected; {oid[:8]} is "
+                             f"{auto.operator}'s")
+        if is_automatic(self.operator):
+            raise ValueError("the algorithm does not review its own outlines")
+        if self.review(oid) is not None:
+            raise ValueError(f"the automatic outline of {auto.region}: already "
+                             f"{self.review(oid).verdict}ed by {self.operator}")
+        return auto
+
+    def _outline_event(self, action: str, cause: str, o: Outline) -> dict:
+        return {"event": OUTLINE, "action": action, "cause": cause, "at": _now(),
+                "operator": self.operator, "outline": o.to_dict()}
+
     def undo(self) -> Measurement | None:
         """Undo this book's last edit; returns the measurement as it is now (None if the undo
         removed it). Raises IndexError when there is nothing to undo, ValueError when another
@@ -579,6 +823,13 @@ class MeasurementBook:
                 events.append(target.to_event(cause) if target is not None
                               else current.withdrawn(cause))
                 continue
+            if isinstance(x, Outline):
+                if self._outlines.get(x.id) != current:
+                    raise ValueError(f"cannot {cause}: outline {x.id[:8]} ({x.region}) was "
+                                     "changed by another operator since")
+                action = "add" if current is None else "delete" if target is None else "move"
+                events.append(self._outline_event(action, cause, target or current))
+                continue
             if self._state.get(x.id) != current:
                 raise ValueError(f"cannot {cause}: measurement {x.id[:8]} ({x.site}) was "
                                  "changed by another operator since")
@@ -596,7 +847,9 @@ class MeasurementBook:
             self._offset, self._line, _ = _replay(self.path, self._state, self._seq,
                                                   self.problems, self._offset, self._line,
                                                   final=False, corners=self._corners,
-                                                  reviews=self._reviews)
+                                                  reviews=self._reviews,
+                                                  outlines=self._outlines,
+                                                  outline_seq=self._oseq)
 
     def _event(self, kind: str, cause: str, m: Measurement) -> dict:
         return {"event": kind, "cause": cause, "at": _now(), "operator": self.operator,
@@ -633,7 +886,8 @@ class MeasurementBook:
         self._sync()  # replays our event (and any another book wrote just before it)
 
 
-_Change = tuple[Measurement | None, Measurement | None] | tuple[Review | None, Review | None]
+_Change = (tuple[Measurement | None, Measurement | None] | tuple[Review | None, Review | None]
+           | tuple[Outline | None, Outline | None])
 
 
 def _first_measurement(changes, side: int) -> Measurement | None:
@@ -670,3 +924,25 @@ def export_csv(measurements: Iterable[Measurement], path: str | Path) -> None:
                                      _num(m.p2_px[1]), _num(m.spacing_mm[0]),
                                      _num(m.spacing_mm[1]), m.created_at, m.modified_at,
                                      m.frame_file] for m in measurements)])
+
+
+OUTLINE_CSV_COLUMNS = ("id", "region", "label", "operator", "area_cm2", "n_points",
+                       "perimeter_mm", "created_at", "modified_at", "panorama", "polygon_mm")
+
+
+def csa_csv_path(measurements_csv: str | Path) -> Path:
+    """Where the outlines go beside a measurement CSV: ``measurements.csv`` →
+    ``measurements-csa.csv`` (their columns are not the lines')."""
+    p = Path(measurements_csv)
+    return p.with_name(f"{p.stem}-csa{p.suffix or '.csv'}")
+
+
+def export_outlines_csv(outlines: Iterable[Outline], path: str | Path) -> None:
+    """Write outlines as CSV (columns :data:`OUTLINE_CSV_COLUMNS`), atomically; ``polygon_mm``
+    is the points as ``x y`` pairs separated by ``;``."""
+    from sarco_gui.analysis.polygon import perimeter_mm  # noqa: PLC0415
+
+    write_csv(path, [OUTLINE_CSV_COLUMNS, *(
+        [o.id, o.region, o.label, o.operator, _num(o.area_cm2), len(o.polygon_mm),
+         _num(perimeter_mm(o.polygon_mm)), o.created_at, o.modified_at, o.panorama,
+         ";".join(f"{x!r} {y!r}" for x, y in o.polygon_mm)] for o in outlines)])

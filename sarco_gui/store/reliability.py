@@ -54,17 +54,21 @@ from scipy import stats
 
 from sarco_gui.errors import InputFileError, ReliabilityError
 from sarco_gui.store.csvfile import cell, write_csv
-from sarco_gui.store.measurements import Measurement, is_automatic
-from sarco_gui.store.statistics import _site_order, site_key
+from sarco_gui.store.measurements import Measurement, Outline, is_automatic, region_key
+from sarco_gui.store.statistics import _region_order, _site_order, site_key
 
-__all__ = ["ALL_SITES", "ICC", "RELIABILITY_COLUMNS", "Z_LOA", "BlandAltman", "MeanSquares",
-           "RaterTable", "Reliability", "bland_altman", "export_reliability_csv",
-           "format_reliability", "is_algorithm", "rater_table", "read_rater_table",
-           "reliability", "reliability_csv_path", "reliability_rows", "session_reliability"]
+__all__ = ["ALL_SITES", "CSA_SCOPE", "ICC", "RELIABILITY_COLUMNS", "Z_LOA", "BlandAltman",
+           "MeanSquares", "RaterTable", "Reliability", "bland_altman", "csa_rater_table",
+           "csa_reliability", "export_reliability_csv", "format_reliability", "is_algorithm",
+           "rater_table", "read_rater_table", "reliability", "reliability_csv_path",
+           "reliability_rows", "session_reliability"]
 
 Z_LOA = 1.96
 """The limits of agreement are bias ± Z_LOA · SD (Bland & Altman's 1.96)."""
 ALL_SITES = "all sites"
+CSA_SCOPE = "CSA: all regions"
+"""The cross-sectional areas' scope: a target is a region of the session's panorama, a rater
+an operator who outlined it (:func:`csa_rater_table`); values in cm²."""
 
 
 def is_algorithm(operator: str) -> bool:
@@ -419,6 +423,26 @@ def session_reliability(measurements: Iterable[Measurement], site: str | None = 
     return reliability(rater_table(measurements, site), confidence=confidence)
 
 
+def csa_rater_table(outlines: Iterable[Outline]) -> RaterTable:
+    """The session's outlines as targets × raters: a target is a region (custom regions told
+    apart by label), a rater an operator (the algorithm, ``auto (csa …)``, included); an
+    operator's several outlines of a region are averaged, as in the CSA statistics."""
+    cells: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for o in outlines:
+        cells[region_key(o)][o.operator].append(o.area_cm2)
+    keys = sorted(cells, key=_region_order)
+    raters = sorted({op for c in cells.values() for op in c}, key=lambda o: (o.casefold(), o))
+    values = tuple(tuple(float(np.mean(cells[t][r])) if r in cells[t] else None
+                         for r in raters) for t in keys)
+    return RaterTable(tuple(keys), tuple(raters), values)
+
+
+def csa_reliability(outlines: Iterable[Outline], confidence: float = 0.95) -> Reliability:
+    """:func:`reliability` of :func:`csa_rater_table` (ReliabilityError with fewer than 2
+    operators, or fewer than 2 regions every operator outlined)."""
+    return reliability(csa_rater_table(outlines), confidence=confidence)
+
+
 def _sites(measurements: Sequence[Measurement]) -> list[str]:
     return sorted({site_key(m) for m in measurements}, key=_site_order)
 
@@ -427,17 +451,24 @@ RELIABILITY_COLUMNS = ("sites", "statistic", "rater_a", "rater_b", "value", "ci_
                        "ci_high", "n_targets", "n_raters", "n_dropped")
 
 
-def reliability_rows(measurements: Iterable[Measurement]) -> list[dict]:
+def reliability_rows(measurements: Iterable[Measurement],
+                     outlines: Iterable[Outline] = ()) -> list[dict]:
     """Long rows for the CSV export: for all sites together and for each site that has the
     data (≥ 2 raters, ≥ 2 targets every rater measured), one row per statistic (``icc2_1``,
     ``icc3_1``, ``icc2_k``, ``icc3_k`` with their CI; ``sd``, ``sem``, ``mdc95``), then per
     pair of raters ``ba_bias`` (with its CI), ``ba_sd``, ``ba_loa_low`` and ``ba_loa_high``
-    (with theirs). Scopes without the data are left out."""
+    (with theirs); then the same of the ``outlines``' areas (:data:`CSA_SCOPE`; the unit in
+    the statistics' names is ``cm2``). Scopes without the data are left out."""
     ms = list(measurements)
+    ol = list(outlines)
     rows: list[dict] = []
-    for scope in [ALL_SITES, *_sites(ms)]:
+    scopes = [(scope, "mm", lambda scope=scope: session_reliability(ms, scope))
+              for scope in [ALL_SITES, *_sites(ms)]]
+    if ol:
+        scopes.append((CSA_SCOPE, "cm2", lambda: csa_reliability(ol)))
+    for scope, unit, compute in scopes:
         try:
-            rel = session_reliability(ms, scope)
+            rel = compute()
         except ReliabilityError:
             continue
         base = {"sites": scope, "n_raters": rel.k, "n_dropped": rel.n_dropped}
@@ -449,15 +480,15 @@ def reliability_rows(measurements: Iterable[Measurement]) -> list[dict]:
         for key in ("icc2_1", "icc3_1", "icc2_k", "icc3_k"):
             c: ICC = getattr(rel, key)
             row(key, c.value, (c.ci_low, c.ci_high))
-        row("sd_mm", rel.sd)
-        row("sem_mm", rel.sem)
-        row("mdc95_mm", rel.mdc95)
+        row(f"sd_{unit}", rel.sd)
+        row(f"sem_{unit}", rel.sem)
+        row(f"mdc95_{unit}", rel.mdc95)
         for ba in rel.bland_altman:
             pair = {"a": ba.rater_a, "b": ba.rater_b, "n": ba.n}
-            row("ba_bias_mm", ba.bias, ba.bias_ci, **pair)
-            row("ba_sd_mm", ba.sd, **pair)
-            row("ba_loa_low_mm", ba.loa_low, ba.loa_low_ci, **pair)
-            row("ba_loa_high_mm", ba.loa_high, ba.loa_high_ci, **pair)
+            row(f"ba_bias_{unit}", ba.bias, ba.bias_ci, **pair)
+            row(f"ba_sd_{unit}", ba.sd, **pair)
+            row(f"ba_loa_low_{unit}", ba.loa_low, ba.loa_low_ci, **pair)
+            row(f"ba_loa_high_{unit}", ba.loa_high, ba.loa_high_ci, **pair)
     return [{k: r[k] for k in RELIABILITY_COLUMNS} for r in rows]
 
 
@@ -468,11 +499,12 @@ def reliability_csv_path(statistics_csv: str | Path) -> Path:
     return p.with_name(f"{p.stem}-reliability{p.suffix or '.csv'}")
 
 
-def export_reliability_csv(measurements: Iterable[Measurement], path: str | Path) -> int:
+def export_reliability_csv(measurements: Iterable[Measurement], path: str | Path,
+                           outlines: Iterable[Outline] = ()) -> int:
     """Write :func:`reliability_rows` as CSV (atomically; numbers in full, missing values as
     empty cells). Returns the number of rows (0: only the header, no scope had the data)."""
     path = Path(path)
-    rows = reliability_rows(measurements)
+    rows = reliability_rows(measurements, outlines)
     write_csv(path, [RELIABILITY_COLUMNS, *([cell(v) for v in r.values()] for r in rows)])
     return len(rows)
 

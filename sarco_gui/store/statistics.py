@@ -6,6 +6,11 @@ averaged (one value per frame, i.e. per scan angle θ), then the mean and the sa
 of a site is computed like the paper's "Average" row: the mean of the operators' means and the
 mean of the operators' SDs (SDs 0.31, 0.33, 0.38, 0.39, 0.35 average to 0.35). It also carries
 the pooled SD of every operator's per-angle values together, so both are at hand.
+
+Cross-sectional areas (:func:`csa_statistics`): per region (custom regions told apart by label)
+and operator, the mean area of that operator's outlines of the region in cm² and their sample
+SD (None with fewer than 2); the region's ``all operators`` row has the mean of the operators'
+means and the SD between the operators' means (None with fewer than 2 operators).
 """
 
 from __future__ import annotations
@@ -18,10 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from sarco_gui.store.csvfile import cell, write_csv
-from sarco_gui.store.measurements import SITES, Measurement
+from sarco_gui.store.measurements import REGIONS, SITES, Measurement, Outline, region_key
 
-__all__ = ["ALL_OPERATORS", "StatRow", "export_statistics_csv", "format_table4", "site_key",
-           "site_statistics", "table4"]
+__all__ = ["ALL_OPERATORS", "CSA_COLUMNS", "CsaRow", "csa_statistics", "csa_statistics_path",
+           "export_csa_statistics_csv", "export_statistics_csv", "format_csa", "format_table4",
+           "site_key", "site_statistics", "table4"]
 
 ALL_OPERATORS = "all operators"
 AVERAGE = "Average"
@@ -137,3 +143,73 @@ def export_statistics_csv(rows: Sequence[StatRow] | Sequence[dict], path: str | 
         header = [f.name for f in fields(StatRow)]
         records = [list(asdict(r).values()) for r in rows]
     write_csv(path, [header, *([cell(v) for v in rec] for rec in records)])
+
+
+# ---------------------------------------------------------------- cross-sectional areas (CSA)
+
+
+@dataclass(frozen=True)
+class CsaRow:
+    region: str  # a name of REGIONS; custom regions as "custom: <label>"
+    operator: str  # ALL_OPERATORS on the region's last row
+    n_outlines: int  # the operator's outlines of the region (all row: every operator's)
+    mean_cm2: float  # all row: the mean of the operators' means
+    sd_cm2: float | None  # sample SD of the operator's outlines (all row: between operators)
+    n_operators: int = 1
+
+
+CSA_COLUMNS = tuple(f.name for f in fields(CsaRow))
+
+
+def _region_order(region: str) -> tuple[int, str]:
+    base = "custom" if region.startswith("custom") else region
+    return (REGIONS.index(base) if base in REGIONS else len(REGIONS), region)
+
+
+def csa_statistics(outlines: Iterable[Outline]) -> list[CsaRow]:
+    """One row per (region, operator) and an ALL_OPERATORS row per region (see the module),
+    ordered by region (in REGIONS order, custom labels last), then operator name."""
+    areas: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for o in outlines:
+        areas[region_key(o)][o.operator].append(o.area_cm2)
+    rows: list[CsaRow] = []
+    for region in sorted(areas, key=_region_order):
+        ops = sorted(areas[region].items(), key=lambda kv: (kv[0].casefold(), kv[0]))
+        region_rows = [CsaRow(region, op, len(v), float(np.mean(v)), _sd(v)) for op, v in ops]
+        means = [r.mean_cm2 for r in region_rows]
+        rows += region_rows
+        rows.append(CsaRow(region, ALL_OPERATORS, sum(r.n_outlines for r in region_rows),
+                           float(np.mean(means)), _sd(means), len(region_rows)))
+    return rows
+
+
+def format_csa(rows: Sequence[CsaRow], decimals: int = 2) -> str:
+    """A plain-text table of :func:`csa_statistics`."""
+    if not rows:
+        return "no outlines"
+    heads = ["region", "operator", "outlines", "mean cm²", "SD cm²"]
+
+    def fmt(v) -> str:
+        return "–" if v is None else f"{v:.{decimals}f}"
+
+    body = [[r.region, r.operator, str(r.n_outlines), fmt(r.mean_cm2), fmt(r.sd_cm2)]
+            for r in rows]
+    widths = [max(len(r[i]) for r in [heads, *body]) for i in range(len(heads))]
+    lines = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w)
+                       for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+             for r in [heads, *body]]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines) + ("\n(cross-sectional areas of the panorama's outlines; the "
+                               "all-operators SD is between the operators' means)")
+
+
+def csa_statistics_path(statistics_csv: str | Path) -> Path:
+    """Where the CSA statistics go beside a statistics CSV: ``statistics.csv`` →
+    ``statistics-csa.csv`` (their columns are not the thicknesses')."""
+    p = Path(statistics_csv)
+    return p.with_name(f"{p.stem}-csa{p.suffix or '.csv'}")
+
+
+def export_csa_statistics_csv(rows: Sequence[CsaRow], path: str | Path) -> None:
+    """Write :func:`csa_statistics` rows as CSV (columns :data:`CSA_COLUMNS`), atomically."""
+    write_csv(path, [CSA_COLUMNS, *([cell(v) for v in asdict(r).values()] for r in rows)])

@@ -129,6 +129,7 @@ def test_export_writes_the_reliability_beside_the_statistics(qtbot, tmp_path):
     want = reliability_rows(ms)
     assert tuple(got[0]) == RELIABILITY_COLUMNS and len(got) == len(want)
     assert [float(r["value"]) for r in got] == [r["value"] for r in want]
-    assert win.statusBar().currentMessage() == f"Saved {out} and statistics-reliability.csv"
+    assert win.statusBar().currentMessage() == (f"Saved {out}, statistics-reliability.csv and "
+                                                "statistics-csa.csv")
     assert not win.export(tmp_path / "missing" / "s.csv")
     assert np.all([r["n_raters"] == "3" for r in got])

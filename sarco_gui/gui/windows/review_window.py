@@ -25,6 +25,11 @@
   **Accept** (their own measurement at its points), drag it (accepted at the moved points) or
   **Reject** (or Delete) — buttons, the Measure menu or the line's right-click menu; each is an
   edit of theirs that Ctrl+Z undoes. The automatic line itself is never changed.
+- Cross-sectional areas: the **Panorama · CSA** page (``gui/views/panorama.py``) shows the
+  session's panorama in the robot frame, builds it if the session has none, and outlines
+  regions on it (polygon, freehand, vertices dragged; the automatic outlines proposed for a
+  verdict); outlines are in the same measurement book, on the same undo stack (Ctrl+Z and
+  Ctrl+Shift+Z undo and redo whichever edit was last, a line or an outline).
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ from sarco_gui.gui.panels import (
     TelemetryPanel,
     UltrasoundPanel,
 )
+from sarco_gui.gui.views.panorama import PanoramaPanel
 from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.gui.widgets.measure import MeasureViewBox, measurement_table
 from sarco_gui.store.catalog import SessionData, live_state
@@ -175,12 +181,18 @@ class ReviewWindow(QMainWindow):
         for w in (self._frame_panel(), self._session_panels(), self._measure_side(operator)):
             split.addWidget(w)
         split.setSizes([560, 560, 360])
+        # the frames and their lines; the panorama and its outlines (loaded when first shown)
+        self.pages = QTabWidget()
+        self.pages.addTab(split, "Frames")
+        self.panorama = PanoramaPanel(self)
+        self.pages.addTab(self.panorama, "Panorama · CSA")
+        self.pages.currentChanged.connect(self._page_changed)
         self._shortcuts()
         self._menus()
         body = QWidget()
         bv = QVBoxLayout(body)
         bv.addLayout(top)
-        bv.addWidget(split, 1)
+        bv.addWidget(self.pages, 1)
         self.setCentralWidget(body)
         self._update_buttons()
 
@@ -465,9 +477,38 @@ class ReviewWindow(QMainWindow):
         self.vb.clear_pending()
 
     def cancel_pending(self) -> None:
-        """Esc: forget a first point placed and stop picking a corner."""
+        """Esc: forget a first point placed and stop picking a corner (on the panorama: drop
+        the outline being drawn)."""
+        if self.on_panorama():
+            self.panorama.cancel_drawing()
+            return
         self.vb.clear_pending()
         self.corner_btn.setChecked(False)
+
+    # --- the panorama page ---------------------------------------------------------------------
+    def on_panorama(self) -> bool:
+        return self.pages.currentWidget() is self.panorama
+
+    def show_panorama(self) -> PanoramaPanel:
+        """Show the panorama page (reading the panorama the first time)."""
+        self.pages.setCurrentWidget(self.panorama)
+        return self.panorama
+
+    def _page_changed(self, _index: int) -> None:
+        if self.on_panorama():
+            self.set_playing(False)
+            self.play_btn.setChecked(False)
+            self.panorama.activate()
+            self.panorama.plot.setFocus()
+        else:
+            self.us_view.setFocus()
+
+    def edited(self, message: str) -> None:
+        """After an edit of the panorama page: redraw everything that shows the book."""
+        self._after_edit(message)
+
+    def message(self, text: str) -> None:
+        self.statusBar().showMessage(text)
 
     def _operator_changed(self) -> None:
         name = self.operator.text().strip() or "anonymous"
@@ -514,6 +555,9 @@ class ReviewWindow(QMainWindow):
         return m
 
     def delete_selected(self) -> None:
+        if self.on_panorama():
+            self.panorama.delete_selected()
+            return
         if self._selected is None:
             return
         if self._is_auto(self._selected):  # never deleted: rejected
@@ -548,6 +592,7 @@ class ReviewWindow(QMainWindow):
         self._draw_guides()
         self._refresh_table()
         self._update_buttons()
+        self.panorama.refresh()  # the same book: an undo may have been an outline's
         self.statusBar().showMessage(message)
 
     def _update_buttons(self) -> None:
@@ -951,13 +996,14 @@ class ReviewWindow(QMainWindow):
         for roi in self._rois.values():
             _release(roi)
         self._rois.clear()
+        self.panorama.close_down()
         super().closeEvent(event)
 
     def open_statistics(self):
         from sarco_gui.gui.windows.statistics_window import StatisticsWindow  # noqa: PLC0415
 
         self._stats = StatisticsWindow(self.book.all(), self.data.folder, parent=self,
-                                       estop=self.estop)
+                                       estop=self.estop, outlines=self.book.outlines())
         self._stats.show()
         self._stats.activateWindow()  # its keys (Esc closes it) go to it
         return self._stats

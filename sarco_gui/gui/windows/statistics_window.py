@@ -2,7 +2,9 @@
 thickness across the scan angles, the all-operator average; below it the inter-rater
 reliability (ICCs with their 95 % confidence intervals, SEM, MDC95, and a Bland–Altman plot of
 a chosen pair of raters) of the operators who measured the same targets (a frame and a site),
-the algorithm (``auto (…)``) among them; and a CSV export of both. Close (or Esc) closes it."""
+the algorithm (``auto (…)``) among them; the cross-sectional areas of the panorama's outlines
+per region and operator (and their reliability, the scope "CSA: all regions": a target is a
+region); and a CSV export of all three. Close (or Esc) closes it."""
 
 from __future__ import annotations
 
@@ -33,25 +35,36 @@ from sarco_gui.gui.drawing import fix_axes
 from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.store.reliability import (
     ALL_SITES,
+    CSA_SCOPE,
     BlandAltman,
     Reliability,
+    csa_reliability,
     export_reliability_csv,
     is_algorithm,
     reliability_csv_path,
     session_reliability,
 )
-from sarco_gui.store.statistics import export_statistics_csv, site_key, site_statistics
+from sarco_gui.store.statistics import (
+    ALL_OPERATORS,
+    csa_statistics,
+    csa_statistics_path,
+    export_csa_statistics_csv,
+    export_statistics_csv,
+    site_key,
+    site_statistics,
+)
 
 __all__ = ["StatisticsWindow"]
 
 COLUMNS = ("site", "operator", "angles", "mean [mm]", "SD [mm]", "pooled SD [mm]")
+CSA_COLUMNS = ("region", "operator", "outlines", "mean [cm²]", "SD [cm²]")
 RELIABILITY_COLUMNS = ("statistic", "value", "95 % CI")
 RELIABILITY_ROWS = (("icc2_1", "ICC(2,1)", "two-way random, absolute agreement, one rater"),
                     ("icc3_1", "ICC(3,1)", "two-way mixed, consistency, one rater"),
                     ("icc2_k", "ICC(2,k)", "two-way random, absolute agreement, mean of k raters"),
                     ("icc3_k", "ICC(3,k)", "two-way mixed, consistency, mean of k raters"),
-                    ("sem", "SEM [mm]", "SD of all values × √(1 − ICC(2,1))"),
-                    ("mdc95", "MDC95 [mm]", "1.96 × √2 × SEM"))
+                    ("sem", "SEM [{unit}]", "SD of all values × √(1 − ICC(2,1))"),
+                    ("mdc95", "MDC95 [{unit}]", "1.96 × √2 × SEM"))
 
 
 def _fmt(v) -> str:
@@ -74,11 +87,14 @@ def _right(item: QTableWidgetItem) -> QTableWidgetItem:
 
 class StatisticsWindow(QMainWindow):
     def __init__(self, measurements, folder: Path, parent: QWidget | None = None,
-                 estop: EmergencyStop | None = None) -> None:
+                 estop: EmergencyStop | None = None, outlines=()) -> None:
         super().__init__(parent)
         self.folder = Path(folder)
         self.measurements = list(measurements)
+        self.outlines = list(outlines)
         self.rows = site_statistics(self.measurements)
+        self.csa_rows = csa_statistics(self.outlines)
+        self.unit = "mm"
         self.setWindowTitle(f"Thickness statistics — {self.folder.name}")
         self.resize(980, 820)
         self.table = QTableWidget(len(self.rows), len(COLUMNS))
@@ -110,7 +126,7 @@ class StatisticsWindow(QMainWindow):
         self.export_btn.setToolTip("Write the statistics and, beside them "
                                    "(NAME-reliability.csv), the reliability")
         self.export_btn.clicked.connect(self._export_clicked)
-        self.export_btn.setEnabled(bool(self.rows))
+        self.export_btn.setEnabled(bool(self.rows or self.csa_rows))
         self.close_btn = QPushButton("Close")
         self.close_btn.setToolTip("Close this window (Esc)")
         self.close_btn.clicked.connect(self.close)
@@ -130,6 +146,7 @@ class StatisticsWindow(QMainWindow):
                                 "window first."))
         tv.addWidget(self.table, 1)
         tv.addWidget(note)
+        tv.addWidget(self._csa_box())
         split = QSplitter(Qt.Orientation.Vertical)
         split.addWidget(top)
         split.addWidget(self.reliability_box)
@@ -143,13 +160,46 @@ class StatisticsWindow(QMainWindow):
         self.setCentralWidget(body)
         self.set_site(ALL_SITES)
 
+    # ------------------------------------------------------------------ cross-sectional areas
+
+    def _csa_box(self) -> QGroupBox:
+        box = QGroupBox("Cross-sectional areas (outlines on the panorama)")
+        v = QVBoxLayout(box)
+        self.csa_table = QTableWidget(len(self.csa_rows), len(CSA_COLUMNS))
+        self.csa_table.setHorizontalHeaderLabels(CSA_COLUMNS)
+        self.csa_table.verticalHeader().setVisible(False)
+        for i, r in enumerate(self.csa_rows):
+            cells = (r.region, r.operator, str(r.n_outlines), _fmt(r.mean_cm2), _fmt(r.sd_cm2))
+            for j, text in enumerate(cells):
+                item = _right(QTableWidgetItem(text)) if j >= 2 else QTableWidgetItem(text)
+                if r.operator == ALL_OPERATORS:
+                    f = item.font()
+                    f.setBold(True)
+                    item.setFont(f)
+                self.csa_table.setItem(i, j, item)
+        self.csa_table.resizeColumnsToContents()
+        self.csa_table.horizontalHeader().setSectionResizeMode(
+            0, QHeaderView.ResizeMode.Stretch)
+        rows = max(len(self.csa_rows), 1)
+        self.csa_table.setMaximumHeight(self.csa_table.horizontalHeader().sizeHint().height()
+                                        + rows * self.csa_table.verticalHeader()
+                                        .defaultSectionSize() + 6)
+        note = QLabel("Area of each operator's outlines of a region, in cm² (mean and SD of "
+                      "their outlines; the all-operator row: the mean of the operators' means "
+                      "and the SD between them)." if self.csa_rows else
+                      "No outlines yet: outline the regions on the review's Panorama page.")
+        note.setWordWrap(True)
+        v.addWidget(self.csa_table)
+        v.addWidget(note)
+        return box
+
     # ------------------------------------------------------------------ reliability
 
     def _reliability_box(self) -> QGroupBox:
         box = QGroupBox("Inter-rater reliability")
         self.site_combo = QComboBox()
         sites = list(dict.fromkeys(r.site for r in self.rows))
-        self.site_combo.addItems([ALL_SITES, *sites])
+        self.site_combo.addItems([ALL_SITES, *sites] + ([CSA_SCOPE] if self.outlines else []))
         self.site_combo.setToolTip("The targets: every frame and site of the chosen sites that "
                                    "the operators measured")
         self.site_combo.currentTextChanged.connect(self.set_site)
@@ -159,7 +209,7 @@ class StatisticsWindow(QMainWindow):
         self.rel_table.setHorizontalHeaderLabels(RELIABILITY_COLUMNS)
         self.rel_table.verticalHeader().setVisible(False)
         for i, (_, name, tip) in enumerate(RELIABILITY_ROWS):
-            item = QTableWidgetItem(name)
+            item = QTableWidgetItem(name.format(unit="mm"))
             item.setToolTip(tip)
             self.rel_table.setItem(i, 0, item)
             self.rel_table.setItem(i, 1, _right(QTableWidgetItem("—")))
@@ -235,15 +285,19 @@ class StatisticsWindow(QMainWindow):
         if self.site_combo.currentText() != scope:
             self.site_combo.setCurrentText(scope)  # calls back here
             return
+        csa = scope == CSA_SCOPE
+        self.unit = "cm²" if csa else "mm"
         ms = self.measurements if scope == ALL_SITES else \
             [m for m in self.measurements if site_key(m) == scope]
         try:
-            self.reliability: Reliability | None = session_reliability(ms)
+            self.reliability: Reliability | None = csa_reliability(self.outlines) if csa \
+                else session_reliability(ms)
             self.rel_error = ""
         except ReliabilityError as exc:
             self.reliability, self.rel_error = None, str(exc)
         rel = self.reliability
-        for i, (key, _, _) in enumerate(RELIABILITY_ROWS):
+        for i, (key, name, _) in enumerate(RELIABILITY_ROWS):
+            self.rel_table.item(i, 0).setText(name.format(unit=self.unit))
             if rel is None:
                 value, ci = "—", "—"
             elif key in ("sem", "mdc95"):
@@ -255,12 +309,15 @@ class StatisticsWindow(QMainWindow):
             self.rel_table.item(i, 2).setText(ci)
         if rel is None:
             self.rel_info.setText(f"No reliability here: {self.rel_error}. It needs at least 2 "
-                                  "operators who measured the same targets (a frame and a "
-                                  "site).")
+                                  + ("operators who outlined the same regions (2 at least) on "
+                                     "the panorama." if csa else
+                                     "operators who measured the same targets (a frame and a "
+                                     "site)."))
         else:
             algo = [r for r in rel.raters if is_algorithm(r)]
+            target = "region" if csa else "frame and site"
             self.rel_info.setText(
-                f"{rel.n} targets (frame and site) × {rel.k} raters: "
+                f"{rel.n} targets ({target}) × {rel.k} raters: "
                 f"{', '.join(rel.raters)}. {rel.n_dropped} target(s) not measured by every "
                 f"rater left out of the ICCs."
                 + (f" {algo[0]} is the automatic measurement, a rater like the others."
@@ -299,7 +356,9 @@ class StatisticsWindow(QMainWindow):
                                   (self.ba_high, ba.loa_high, "+1.96 SD")):
             line.setValue(value)
             line.label.setFormat(f"{text}  {fmt3(value)}")
-        self.ba_plot.setLabel("left", f"{ba.rater_b} − {ba.rater_a}", units="mm")
+        unit = "cm²" if self.unit == "cm²" else "mm"
+        self.ba_plot.setLabel("left", f"{ba.rater_b} − {ba.rater_a}", units=unit)
+        self.ba_plot.setLabel("bottom", "mean of the two raters", units=unit)
         x0, x1 = min(ba.means), max(ba.means)
         xpad = 0.08 * (x1 - x0 or 1.0)
         x_ci = x1 + 2.5 * xpad
@@ -316,10 +375,10 @@ class StatisticsWindow(QMainWindow):
         self.ba_plot.setRange(xRange=(x0 - xpad, x_ci + xpad), yRange=(lo - pad, hi + pad),
                               padding=0.0)
         self.ba_info.setText(
-            f"{ba.n} targets both measured. Bias {fmt3(ba.bias)} mm (95 % CI "
-            f"{fmt_ci(*ba.bias_ci)}), SD {fmt3(ba.sd)} mm; limits of agreement "
-            f"{fmt3(ba.loa_low)} to {fmt3(ba.loa_high)} mm (95 % CIs {fmt_ci(*ba.loa_low_ci)} "
-            f"and {fmt_ci(*ba.loa_high_ci)}: the bars at the right).")
+            f"{ba.n} targets both measured. Bias {fmt3(ba.bias)} {unit} (95 % CI "
+            f"{fmt_ci(*ba.bias_ci)}), SD {fmt3(ba.sd)} {unit}; limits of agreement "
+            f"{fmt3(ba.loa_low)} to {fmt3(ba.loa_high)} {unit} (95 % CIs "
+            f"{fmt_ci(*ba.loa_low_ci)} and {fmt_ci(*ba.loa_high_ci)}: the bars at the right).")
 
     def _export_clicked(self) -> None:
         path, _ = QFileDialog.getSaveFileName(self, "Export statistics",
@@ -329,15 +388,18 @@ class StatisticsWindow(QMainWindow):
             self.export(Path(path))
 
     def export(self, path: Path) -> bool:
-        """Write the statistics to ``path`` and the reliability (every site together and each
-        site alone) beside it, ``NAME-reliability.csv``."""
+        """Write the statistics to ``path``, the reliability (every site together, each site
+        alone, and the CSA's) beside it, ``NAME-reliability.csv``, and the cross-sectional
+        areas, ``NAME-csa.csv``."""
         path = Path(path)
         side = reliability_csv_path(path)
+        csa = csa_statistics_path(path)
         try:
             export_statistics_csv(self.rows, path)
-            export_reliability_csv(self.measurements, side)
+            export_reliability_csv(self.measurements, side, self.outlines)
+            export_csa_statistics_csv(self.csa_rows, csa)
         except OSError as exc:
             self.statusBar().showMessage(f"Could not write {path}: {exc.strerror or exc}")
             return False
-        self.statusBar().showMessage(f"Saved {path} and {side.name}")
+        self.statusBar().showMessage(f"Saved {path}, {side.name} and {csa.name}")
         return True
