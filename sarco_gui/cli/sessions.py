@@ -26,15 +26,24 @@ def cmd_session_stats(args: argparse.Namespace) -> int:
 
     from sarco_gui.errors import SessionFormatError  # noqa: PLC0415
     from sarco_gui.store.catalog import is_session_folder  # noqa: PLC0415
-    from sarco_gui.store.measurements import LOG_NAME, read_measurements  # noqa: PLC0415
+    from sarco_gui.store.measurements import (  # noqa: PLC0415
+        LOG_NAME,
+        read_measurements,
+        read_outlines,
+    )
     from sarco_gui.store.reliability import (  # noqa: PLC0415
         ReliabilityError,
+        csa_reliability,
         export_reliability_csv,
         reliability_csv_path,
         session_reliability,
     )
     from sarco_gui.store.statistics import (  # noqa: PLC0415
+        csa_statistics,
+        csa_statistics_path,
+        export_csa_statistics_csv,
         export_statistics_csv,
+        format_csa,
         format_table4,
         site_statistics,
         table4,
@@ -49,12 +58,16 @@ def cmd_session_stats(args: argparse.Namespace) -> int:
     if not (d / LOG_NAME).is_file():
         raise SessionFormatError(f"no measurements yet ({LOG_NAME} not found)")
     ms, problems = read_measurements(d)
+    outlines = read_outlines(d)[0]  # (the same problems: the same log)
     rows = site_statistics(ms)
+    csa_rows = csa_statistics(outlines)
     n_reliability = 0
     if args.csv is not None:
         try:
             export_statistics_csv(rows, args.csv)
-            n_reliability = export_reliability_csv(ms, reliability_csv_path(args.csv))
+            n_reliability = export_reliability_csv(ms, reliability_csv_path(args.csv),
+                                                   outlines)
+            export_csa_statistics_csv(csa_rows, csa_statistics_path(args.csv))
         except OSError as exc:
             raise _UsageError(f"--csv {args.csv}: cannot write ({exc.strerror or exc})") \
                 from None
@@ -64,15 +77,27 @@ def cmd_session_stats(args: argparse.Namespace) -> int:
             rel, why = session_reliability(ms).as_dict(), None
         except ReliabilityError as exc:
             rel, why = None, str(exc)
+        try:
+            csa_rel, csa_why = csa_reliability(outlines).as_dict(), None
+        except ReliabilityError as exc:
+            csa_rel, csa_why = None, str(exc)
         print(json.dumps({"session": str(d), "n_measurements": len(ms), "operators": operators,
                           "rows": [dataclasses.asdict(r) for r in rows],
                           "table4": table4(ms), "reliability": rel,
-                          "reliability_error": why, "problems": problems}, indent=2))
+                          "reliability_error": why, "n_outlines": len(outlines),
+                          "csa": [dataclasses.asdict(r) for r in csa_rows],
+                          "csa_reliability": csa_rel, "csa_reliability_error": csa_why,
+                          "problems": problems}, indent=2))
         return 0
     print(f"session {d}: {len(ms)} measurements by {len(operators)} operator(s)")
     print(format_table4(table4(ms)))
+    if outlines:
+        print(f"\n{len(outlines)} outlines on the panorama:")
+        print(format_csa(csa_rows))
     if args.csv is not None:
         print(f"wrote {len(rows)} rows to {args.csv}")
+        print(f"wrote {len(csa_rows)} cross-sectional area rows to "
+              f"{csa_statistics_path(args.csv)}")
         print(f"wrote {n_reliability} reliability rows to {reliability_csv_path(args.csv)}")
     for p in problems:
         print(f"problem: {p}")

@@ -4,6 +4,7 @@ algorithm's, damage, old readers, statistics, reliability and the CSV exports.""
 import csv
 import importlib.util
 import json
+import re
 import subprocess
 import sys
 
@@ -277,3 +278,27 @@ def test_outlines_csv_beside_the_measurements_csv(tmp_path):
     assert float(r["area_cm2"]) == o.area_cm2
     assert r["polygon_mm"] == "0.5 0.25;10.0 0.0;10.0 10.0"
     assert Outline.from_dict(o.to_dict()) == o
+
+
+def test_sarco_session_stats_prints_and_writes_the_csa(tmp_path, capsys):
+    from sarco_gui.cli import main
+    from tests import layered
+
+    d = layered.write_session(tmp_path / "20261220-100000_subj_abc123", n_frames=2)
+    for op, k in (("alice", 1.0), ("bob", 1.1)):
+        b = MeasurementBook(d, op)
+        b.add_outline("rectus femoris", [(0, 0), (10 * k, 0), (10 * k, 10), (0, 10)])
+        b.add_outline("vastus intermedius", [(0, 0), (20, 0), (20, 10 * k), (0, 10 * k)])
+    out = tmp_path / "s.csv"
+    assert main(["session", "stats", str(d), "--csv", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "4 outlines on the panorama:" in text
+    assert re.search(r"\nrectus femoris +alice +1 +1\.00", text)
+    assert "wrote 6 cross-sectional area rows to" in text
+    assert (tmp_path / "s-csa.csv").read_text().splitlines()[1].startswith(
+        "rectus femoris,alice,1,1.0,")
+    assert "CSA: all regions,icc2_1" in (tmp_path / "s-reliability.csv").read_text()
+    assert main(["session", "stats", str(d), "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["n_outlines"] == 4 and len(js["csa"]) == 6
+    assert js["csa_reliability"]["n_targets"] == 2 and js["csa_reliability_error"] is None

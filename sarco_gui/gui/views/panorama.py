@@ -77,6 +77,7 @@ PICK_PX = 8  # a click this close (screen pixels) to an outline's edge or vertex
 REACH_PX = 30  # a dragged vertex pulls the outline's points this far along it (screen px)
 SIMPLIFY_PX = 0.5  # a traced path is kept to within half a screen pixel
 STEP_PX = 1.5  # a polygon's click this close to its last point adds none (a double-click)
+MARKER_SPACING_PX = 6  # vertices closer than this on the screen get no handles
 BUILD_POLL_MS = 100
 ZOOM_STEP = 1.25
 
@@ -169,7 +170,7 @@ class PanoramaPanel(QWidget):
         self.vb = PanoramaViewBox()
         self.vb.handler = self
         self.plot = pg.PlotWidget(viewBox=self.vb, title="Panorama (robot frame, scan plane)")
-        self.plot.setBackground(BACKGROUND)
+        self.vb.setBackgroundColor(BACKGROUND)  # the plane no frame covers
         self.plot.setAspectLocked(True)
         self.plot.setLabel("bottom", "x", units="mm")
         self.plot.setLabel("left", "y", units="mm")
@@ -177,6 +178,7 @@ class PanoramaPanel(QWidget):
         fix_axes(self.plot)
         self.image = pg.ImageItem(axisOrder="row-major")
         self.plot.addItem(self.image)
+        self.vb.sigRangeChanged.connect(self._range_changed)
         # the outline being drawn: its edges, the closing edge dashed, its points, its area
         self.draw_curve = _passive(pg.PlotCurveItem(pen=pg.mkPen(DRAWING, width=2)))
         self.draw_close = _passive(pg.PlotCurveItem(
@@ -474,17 +476,32 @@ class PanoramaPanel(QWidget):
         path.setVisible(True)
         words = s.text if label is None else label
         text.setText(words, color=colour)
+        # a proposal's label below the point, the operator's above: the two outlines of one
+        # region (the algorithm's and the clinician's) have their labels at the same point
+        text.setAnchor((0.5, -0.15) if s.kind == "proposal" else (0.5, 1.15))
         text.setPos(*s.anchor)
         text.setZValue(30)
         text.setVisible(bool(words))
 
     def _show_vertices(self, polygon: np.ndarray | None = None) -> None:
+        """The selected outline's vertices, as handles — unless they lie closer than a few
+        screen pixels (a traced or automatic outline seen whole): then the edge itself is
+        the handle (a press near it takes the nearest vertex)."""
         s = self._shown(self.selected)
-        if s is None or self.tool != "select":
+        if s is None or self.tool != "select" or s.kind == "other":
             self.vertex_item.setData([], [])
             return
         p = s.polygon if polygon is None else polygon
-        self.vertex_item.setData(p[:, 0], p[:, 1])
+        spacing = float(np.median(np.hypot(*np.diff(p, axis=0).T))) / self._px_mm()
+        if spacing < MARKER_SPACING_PX:
+            self.vertex_item.setData([], [])
+        else:
+            self.vertex_item.setData(p[:, 0], p[:, 1])
+
+    def _range_changed(self, *_) -> None:
+        """Zoomed: the selected outline's handles shown or not (see :meth:`_show_vertices`)."""
+        if self.selected is not None and self._drag is None:
+            self._show_vertices()
 
     def _shown(self, oid: str | None) -> ShownOutline | None:
         return next((s for s in self.shown if s.id == oid), None)
@@ -530,8 +547,8 @@ class PanoramaPanel(QWidget):
         if s is not None:
             o = s.outline
             what = {"proposal": f"automatic ({o.operator}), waiting for your verdict: accept, "
-                                "drag a vertex to correct it, or reject",
-                    "mine": "yours: drag a vertex to move it, Delete removes it",
+                                "drag its edge to correct it, or reject",
+                    "mine": "yours: drag its edge (a vertex) to move it, Delete removes it",
                     "other": f"{o.operator}'s"}[s.kind]
             self.info.setText(f"Selected: {listed_region(o)} {o.area_cm2:.2f} cm², "
                               f"{len(o.polygon_mm)} points — {what}")
@@ -816,6 +833,10 @@ class PanoramaPanel(QWidget):
             self.build_job.join(5.0)
             self.build_job = None
         self.vb.handler = None
+        try:
+            self.vb.sigRangeChanged.disconnect(self._range_changed)
+        except (RuntimeError, TypeError):
+            pass
         for text in self._texts:
             text.deleteLater()
         self._texts.clear()
