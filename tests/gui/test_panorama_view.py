@@ -138,11 +138,13 @@ def test_a_freehand_trace_closes_and_is_thinned(qtbot, with_panorama):
     panel = _panorama(qtbot, win)
     panel.set_tool("freehand")
     panel.set_region("custom")
-    panel.label_edit.setText("block")
+    qtbot.keyClicks(panel.label_edit, "blocks")
+    qtbot.keyClick(panel.label_edit, Qt.Key.Key_Backspace)  # the name's, not the outline's
+    assert panel.label_edit.text() == "block"
     dense = TRUTH.polygon(per_arc=40)  # a trace: 80 mouse moves
     _drag(panel, [*dense, dense[0]])
     (o,) = win.book.outlines()
-    assert o.region == "custom" and o.label == "block"
+    assert o.region == "custom" and o.label == "block" and panel.operator_label.text() == "dr A"
     assert 8 < len(o.polygon_mm) < len(dense)  # thinned, to half a screen pixel
     assert abs(o.area_cm2 - TRUTH.area_mm2() / 100) / (TRUTH.area_mm2() / 100) < 0.02
     assert panel.selected == o.id

@@ -278,6 +278,10 @@ class PanoramaPanel(QWidget):
         self.region_list.setFixedHeight(self.region_list.sizeHintForRow(0) * len(REGIONS) + 6)
         self.label_edit = QLineEdit("")
         self.label_edit.setPlaceholderText("name of a custom region")
+        self.operator_label = QLabel("")
+        self.operator_label.setToolTip("Outlines are recorded under this name (change it on the "
+                                       "Frames page)")
+        form.addRow("Operator", self.operator_label)
         form.addRow(row)
         form.addRow("Region", self.region_list)
         form.addRow("Custom name", self.label_edit)
@@ -434,15 +438,14 @@ class PanoramaPanel(QWidget):
         ids = {s.id for s in self.shown}
         if self.selected is not None and self.selected not in ids:
             self.selected = None
+        self._items = {}
         for k, s in enumerate(self.shown):
-            path, text = self._item(k)
-            self._style(path, text, s)
-            self._items[s.id] = (path, text)
+            self._items[s.id] = self._item(k)
+            self._style(*self._items[s.id], s)
         for path, text in zip(self._paths[len(self.shown):], self._texts[len(self.shown):],
                               strict=True):
             path.setVisible(False)
             text.setVisible(False)
-        self._items = {s.id: (self._paths[k], self._texts[k]) for k, s in enumerate(self.shown)}
         self._show_vertices()
         self._refresh_table()
         self._update_controls()
@@ -543,6 +546,7 @@ class PanoramaPanel(QWidget):
         self.undo_btn.setEnabled(self.book.can_undo)
         self.redo_btn.setEnabled(self.book.can_redo)
         self.build_btn.setEnabled(self.build_job is None and self.window_.data.n_frames > 0)
+        self.operator_label.setText(self.book.operator)
         self.hint.setText(self._hint())
         if s is not None:
             o = s.outline
