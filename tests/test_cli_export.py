@@ -136,11 +136,14 @@ def test_export_csv_writes_every_operators_measurements_and_audits_it(tmp_path, 
     for op, y in (("op A", 30.0), ("op B", 31.0)):
         MeasurementBook(s, op).add("rectus femoris", 2, "frames/frame_000002.png", 0.0,
                                    (40.0, 4.0), (40.0, y), SPACING)
+    MeasurementBook(s, "op A").add_outline("bean curd", [[0, 0], [20, 0], [20, 10], [0, 10]])
     out = tmp_path / "m.csv"
     assert main(["export", "csv", str(s), "--out", str(out), "--operator", "Dr X",
                  "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["n_measurements"] == 2 and doc["operators"] == {"op A": 1, "op B": 1}
+    csa = list(_csv.DictReader((tmp_path / "m-csa.csv").open()))
+    assert doc["n_outlines"] == 1 and float(csa[0]["area_cm2"]) == pytest.approx(2.0)
     rows = list(_csv.DictReader(out.open()))
     assert sorted(r["operator"] for r in rows) == ["op A", "op B"]
     assert float(rows[0]["thickness_mm"]) > 0

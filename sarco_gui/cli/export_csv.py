@@ -4,7 +4,9 @@
 
 One row per current measurement of every operator (the measurement book replayed: what the
 review window shows, undone edits undone), the columns of
-:data:`sarco_gui.store.measurements.CSV_COLUMNS`; written atomically.
+:data:`sarco_gui.store.measurements.CSV_COLUMNS`; the cross-sectional area outlines, if any,
+beside it as ``FILE-csa.csv`` (:data:`~sarco_gui.store.measurements.OUTLINE_CSV_COLUMNS`);
+written atomically.
 """
 
 from __future__ import annotations
@@ -38,7 +40,13 @@ def cmd_export_csv(args: argparse.Namespace) -> int:
     from sarco_gui.cli.export import audited  # noqa: PLC0415
     from sarco_gui.errors import SarcoError  # noqa: PLC0415
     from sarco_gui.store.catalog import is_session_folder  # noqa: PLC0415
-    from sarco_gui.store.measurements import export_csv, read_measurements  # noqa: PLC0415
+    from sarco_gui.store.measurements import (  # noqa: PLC0415
+        csa_csv_path,
+        export_csv,
+        export_outlines_csv,
+        read_measurements,
+        read_outlines,
+    )
 
     session, out = Path(args.session), Path(args.out)
 
@@ -50,22 +58,30 @@ def cmd_export_csv(args: argparse.Namespace) -> int:
         if not out.parent.is_dir():
             raise SarcoError(f"{out.parent}: no such folder")
         ms, problems = read_measurements(session)
+        outlines, more = read_outlines(session)
+        csa = csa_csv_path(out) if outlines else None
         try:
             export_csv(ms, out)
+            if csa is not None:
+                export_outlines_csv(outlines, csa)
         except OSError as exc:
             raise SarcoError(f"{out}: cannot be written ({exc.strerror or exc})") from None
-        return ms, problems
+        return ms, outlines, csa, problems + [p for p in more if p not in problems]
 
-    ms, problems = audited(args, session, "csv", out, run)
+    ms, outlines, csa, problems = audited(args, session, "csv", out, run)
     by_op = Counter(m.operator for m in ms)
     if args.json:
         print(json.dumps({"session": str(session), "file": str(out),
+                          "csa_file": None if csa is None else str(csa),
+                          "n_outlines": len(outlines),
                           "n_measurements": len(ms), "operators": dict(by_op),
                           "sites": dict(Counter(m.site for m in ms)),
                           "problems": problems}, indent=2))
         return 0
     ops = ", ".join(f"{n} by {op}" for op, n in sorted(by_op.items())) or "none recorded yet"
     print(f"{out}: {len(ms)} measurements of {session} ({ops})")
+    if csa is not None:
+        print(f"{csa}: {len(outlines)} cross-sectional area outlines")
     for p in problems:
         print(f"  warning: {p}")
     return 0
