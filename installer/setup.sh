@@ -99,12 +99,13 @@ EOF
 # Runtime: libusb for pyrealsense2 and open3d; GL/EGL, fontconfig, dbus, xkbcommon and the xcb set
 # for Qt's xcb platform plugin. Test: Xvfb and Mesa for the OpenGL views (shellcheck comes
 # from PyPI, with the test extras); Orthanc (a real PACS for the DICOM send tests), dicom3tools
-# (dciodvfy, dcentvfy: the DICOM validator the export tests run) and openssl (the TLS tests'
-# certificates).
+# (dciodvfy, dcentvfy: the DICOM validator the export tests run), openssl (the TLS tests'
+# certificates) and poppler-utils (pdftoppm, pdftotext: the PDF report's tests render it and
+# read it back).
 runtime_pkgs=(libusb-1.0-0 libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-randr0
   libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libx11-xcb1)
-test_pkgs=(xvfb xauth libgl1-mesa-dri orthanc dicom3tools openssl)
+test_pkgs=(xvfb xauth libgl1-mesa-dri orthanc dicom3tools openssl poppler-utils)
 if ! "$PY" -c "import ensurepip, venv" >/dev/null 2>&1; then
   runtime_pkgs+=(python3-venv)
 fi

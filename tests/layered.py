@@ -58,10 +58,11 @@ def frame_record(k: int, n: int) -> R.FrameRecord:
                          SPACING)
 
 
-def write_session(folder: Path, n_frames: int = 12, phantom: str = "thigh") -> Path:
+def write_session(folder: Path, n_frames: int = 12, phantom: str = "thigh", *,
+                  subject: str = "subj", operator: str = "op A") -> Path:
     """A closed session of ``n_frames`` layered frames over θ −10 … 10°."""
     w = SessionWriter(folder)
-    w(R.SessionStarted(0.0, "abc123", {"subject": "subj", "operator": "op A",
+    w(R.SessionStarted(0.0, "abc123", {"subject": subject, "operator": operator,
                                        "simulated": {"phantom": phantom}}))
     for k in range(20 * n_frames):
         t = 0.05 * k

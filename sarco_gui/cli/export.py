@@ -3,6 +3,7 @@
     sarco export dicom SESSION --out DIR [--deidentify] [--json]
     sarco export slicer SESSION --out FILE.seq.nrrd|FILE.seq.mha [--tracked-only] [--json]
     sarco export csv SESSION --out FILE.csv [--json]
+    sarco export report SESSION [--out FILE.pdf] [--frames N] [--json]
 
 Each kind is a module of this package with ``add_action(actions)``: it adds its sub-command to
 ``actions`` (the group's sub-parsers) and sets the command's ``func``. A new kind (DICOM, a
@@ -15,12 +16,12 @@ import getpass
 import sys
 from pathlib import Path
 
-from sarco_gui.cli import export_csv, export_dicom, export_slicer
+from sarco_gui.cli import export_csv, export_dicom, export_report, export_slicer
 
 __all__ = ["ACTIONS", "add_operator", "add_parser", "audited"]
 
 # the modules whose add_action(actions) adds an export kind, in the order `--help` lists them
-ACTIONS = (export_dicom, export_slicer, export_csv)
+ACTIONS = (export_dicom, export_slicer, export_csv, export_report)
 
 
 def add_operator(p) -> None:

@@ -30,6 +30,9 @@
   regions on it (polygon, freehand, vertices dragged; the automatic outlines proposed for a
   verdict); outlines are in the same measurement book, on the same undo stack (Ctrl+Z and
   Ctrl+Shift+Z undo and redo whichever edit was last, a line or an outline).
+- **Export report …** (the button under Statistics, or Session ▸ Export report): the
+  session's PDF report for the physician (:mod:`sarco_gui.store.report`), made off the GUI
+  thread with a progress dialog that can cancel it (:mod:`.report_export`).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QCheckBox,
+    QFileDialog,
     QFormLayout,
     QGroupBox,
     QHBoxLayout,
@@ -73,6 +77,7 @@ from sarco_gui.gui.panels import (
 from sarco_gui.gui.views.panorama import PanoramaPanel
 from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
 from sarco_gui.gui.widgets.measure import MeasureViewBox, measurement_table
+from sarco_gui.gui.windows.report_export import ReportExport
 from sarco_gui.store.catalog import SessionData, live_state
 from sarco_gui.store.measurements import (
     GUIDE_OFFSETS_MM,
@@ -137,6 +142,7 @@ class ReviewWindow(QMainWindow):
             panel.refresh()
             panel.follow()
         self.progress_dialog: QProgressDialog | None = None
+        self.report_export: ReportExport | None = None  # a report being made
         # an automatic line's right-click menu: one for the window's life, its child, acting
         # on the line it was last opened on (menus made per click and deleted on closing
         # crashed PySide6's garbage collection of their wrappers now and then)
@@ -315,6 +321,10 @@ class ReviewWindow(QMainWindow):
         self.undo_btn.clicked.connect(self.undo)
         self.redo_btn.clicked.connect(self.redo)
         self.stats_btn.clicked.connect(self.open_statistics)
+        self.report_btn = QPushButton("Export report …")
+        self.report_btn.setToolTip("The session's PDF report for the physician: the scan, "
+                                   "frames with their measurements, statistics")
+        self.report_btn.clicked.connect(self.choose_report_file)
         row = QHBoxLayout()
         for b in (self.delete_btn, self.undo_btn, self.redo_btn):
             row.addWidget(b)
@@ -326,6 +336,7 @@ class ReviewWindow(QMainWindow):
         sv.addWidget(self.table, 1)
         sv.addLayout(row)
         sv.addWidget(self.stats_btn)
+        sv.addWidget(self.report_btn)
         side.setMaximumWidth(400)
         return side
 
@@ -361,6 +372,9 @@ class ReviewWindow(QMainWindow):
         return box
 
     def _menus(self) -> None:
+        session = self.menuBar().addMenu("&Session")
+        self.report_action = session.addAction("&Export report (PDF) …",
+                                               self.choose_report_file)
         m = self.menuBar().addMenu("&Measure")
         self.menu_actions = {
             "auto frame": m.addAction("&Auto-measure this frame\tCtrl+M",
@@ -989,7 +1003,57 @@ class ReviewWindow(QMainWindow):
         if self._menu_target is not None:
             self.reject_auto(self._menu_target)
 
+    # --- the PDF report -----------------------------------------------------------------------
+    def choose_report_file(self) -> None:
+        from sarco_gui.store.report import default_report_path  # noqa: PLC0415 - matplotlib
+
+        path, _ = QFileDialog.getSaveFileName(self, "Export report",
+                                              str(default_report_path(self.data.folder)),
+                                              "PDF files (*.pdf)")
+        if path:
+            if not path.lower().endswith(".pdf"):
+                path += ".pdf"
+            self.export_report(Path(path))
+
+    def export_report(self, path: str | Path) -> ReportExport | None:
+        """Make the session's PDF report into ``path`` in a worker thread, with a progress
+        dialog that can cancel it; None while a report or Auto-measure all is under way."""
+        if self.report_export is not None or self.progress_dialog is not None:
+            return None
+        self.set_playing(False)
+        self.play_btn.setChecked(False)
+        job = ReportExport(self.data.folder, Path(path), self, self.book.operator)
+        job.finished.connect(self._report_finished)
+        self.report_export = job
+        self.report_btn.setEnabled(False)
+        self.report_action.setEnabled(False)
+        job.start()
+        return job
+
+    def _report_finished(self, outcome: str) -> None:
+        job, self.report_export = self.report_export, None
+        self.report_btn.setEnabled(True)
+        self.report_action.setEnabled(True)
+        self.activateWindow()
+        if job is None:
+            return
+        audit = (f" (not recorded in the audit trail: {job.audit_warning})"
+                 if job.audit_warning else "")
+        if outcome == "written" and job.result is not None:
+            r = job.result
+            more = (f"; {len(r.problems)} data problem(s) named in it" if r.problems else "")
+            self.statusBar().showMessage(f"Report written: {r.path} ({r.pages} pages){more}"
+                                         + audit)
+        elif outcome == "cancelled":
+            self.statusBar().showMessage("Report cancelled: nothing was written" + audit)
+        else:
+            self.statusBar().showMessage(f"Report not written: {job.error}" + audit)
+        job.deleteLater()
+
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        if self.report_export is not None:  # a report being made: stopped, nothing written
+            self.report_export.cancel()
+            self.report_export.wait(10)
         self._profile_timer.stop()
         self._play.stop()
         self.model.profile.close()
