@@ -33,10 +33,17 @@ def run(argv, capsys):
     return rc, out, err
 
 
+def journal(root):
+    """The export events of the sessions folder's audit trail (store/registry.py)."""
+    path = root / "catalog-journal.jsonl"
+    lines = path.read_text().splitlines() if path.exists() else []
+    return [e for e in map(json.loads, lines) if e["event"] == "export"]
+
+
 def test_export_report_writes_the_pdf_and_says_what_it_holds(tmp_path, capsys):
     folder = measured_session(tmp_path / "s")
-    rc, out, err = run(["export", "report", folder, "--out", tmp_path / "r.pdf", "--json"],
-                       capsys)
+    rc, out, err = run(["export", "report", folder, "--out", tmp_path / "r.pdf", "--json",
+                        "--operator", "Dr Ada Quist"], capsys)
     assert rc == 0 and err == ""
     d = json.loads(out)
     assert d["file"] == str(tmp_path / "r.pdf") and d["n_measurements"] == 24
@@ -46,6 +53,11 @@ def test_export_report_writes_the_pdf_and_says_what_it_holds(tmp_path, capsys):
     assert rc == 0 and err == "" and out.startswith(f"{folder / 'report.pdf'}: ")
     assert "frames shown: 1, 7" in out
     assert f"Subject {SUBJECT}" in pdf_text(folder / "report.pdf")
+    ev = journal(tmp_path)  # both exports audited, with who and where to
+    assert [(e["kind"], e["outcome"], e["destination"]) for e in ev] == [
+        ("report", "done", str(tmp_path / "r.pdf")),
+        ("report", "done", str(folder / "report.pdf"))]
+    assert ev[0]["operator"] == "Dr Ada Quist"
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
@@ -55,12 +67,14 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         (["export", "report", tmp_path], "not a session folder"),
         (["export", "report", folder, "--out", tmp_path / "no" / "r.pdf"], "no folder"),
         (["export", "report", folder, "--frames", "9"], "between 0 and 8"),
-        (["export"], "required: ACTION"),
+        (["export"], "required: KIND"),
     ]
     for argv, message in cases:
         rc, out, err = run(argv, capsys)
         assert rc == 2 and out == "" and err.count("\n") == 1, (argv, err)
         assert err.startswith("sarco: error: ") and message in err, (argv, err)
+    assert [e["outcome"] for e in journal(tmp_path)] == ["failed"]  # the --out without a folder
+    assert "no folder" in journal(tmp_path)[0]["details"]["error"]
     (folder / "session.json").write_text("{ damaged")
     rc, out, err = run(["export", "report", folder], capsys)
     assert rc == 2 and "session.json is damaged" in err and err.count("\n") == 1
@@ -79,3 +93,4 @@ def test_a_full_disk_is_exit_2_one_line_and_no_file(tmp_path, small_disk):
     assert r.stderr == (f"sarco: error: {out}: cannot write the report (No space left on "
                         "device); nothing was left there\n")
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler.bin"]
+    assert [e["outcome"] for e in journal(tmp_path)] == ["failed"]

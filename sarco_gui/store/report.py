@@ -503,7 +503,7 @@ def _results(f: _Facts, s: _Styles) -> list:
         out.append(_table(rows, [42 * mm, 40 * mm, 38 * mm, 58 * mm], s, right={1, 2}))
         out.append(_p("Per site: each operator's measurements on one frame are averaged (one "
                       "value per scan angle θ); the mean and SD are taken across angles, then "
-                      "averaged over operators (the paper's Table 4, page "
+                      "averaged over operators (Table 4 of the method paper; page "
                       "“Statistics”). The automatic measurement counts as an operator "
                       "of its own, <i>auto (…)</i>.", s.caption))
     areas = (f.panorama.meta.get("areas_cm2") or {}) if f.panorama else {}

@@ -8,6 +8,7 @@ from PySide6.QtWidgets import QPushButton
 from sarco_gui.gui.windows.review_window import ReviewWindow
 from tests import layered
 from tests.store.report_tools import ADA, SUBJECT, measured_session, pdf_text
+from tests.test_cli_export_report import journal
 
 
 @pytest.fixture
@@ -32,7 +33,8 @@ def test_export_report_runs_off_the_gui_thread_with_progress(qtbot, session, tmp
     assert win.export_report(out) is None  # one at a time
     ticks = []  # the GUI thread's event loop while the report is made
     timer = QTimer()
-    timer.timeout.connect(lambda: ticks.append((job.dialog.value(), job.dialog.labelText())))
+    timer.timeout.connect(lambda: job.outcome is None and  # the dialog, until it is closed
+                          ticks.append((job.dialog.value(), job.dialog.labelText())))
     timer.start(10)
     with qtbot.waitSignal(job.finished, timeout=20000) as sig:
         pass
@@ -47,6 +49,9 @@ def test_export_report_runs_off_the_gui_thread_with_progress(qtbot, session, tmp
     assert msg.startswith(f"Report written: {out} (") and "pages)" in msg
     text = pdf_text(out)
     assert f"Subject {SUBJECT}" in text and f"{ADA} 6 15.20 0.95" in text
+    ev = journal(tmp_path)  # audited under the review's operator
+    assert [(e["kind"], e["outcome"], e["operator"], e["destination"]) for e in ev] == [
+        ("report", "done", ADA, str(out))]
 
 
 def test_cancel_in_the_progress_dialog_writes_nothing(qtbot, session, tmp_path):
@@ -58,7 +63,10 @@ def test_cancel_in_the_progress_dialog_writes_nothing(qtbot, session, tmp_path):
         qtbot.mouseClick(cancel, Qt.MouseButton.LeftButton)
     assert sig.args == ["cancelled"]
     assert win.statusBar().currentMessage() == "Report cancelled: nothing was written"
-    assert sorted(p.name for p in tmp_path.iterdir()) == [session.name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["catalog-journal.jsonl",
+                                                               session.name])
+    assert [(e["kind"], e["outcome"], e["operator"]) for e in journal(tmp_path)] == [
+        ("report", "cancelled", ADA)]
 
 
 def test_a_report_that_cannot_be_written_says_why(qtbot, session, tmp_path):
@@ -71,3 +79,4 @@ def test_a_report_that_cannot_be_written_says_why(qtbot, session, tmp_path):
         f"Report not written: {tmp_path / 'missing' / 'report.pdf'}: no folder "
         f"{tmp_path / 'missing'}")
     assert win.report_action.isEnabled()
+    assert [e["outcome"] for e in journal(tmp_path)] == ["failed"]

@@ -63,11 +63,15 @@ def measured_session(folder: Path, n_frames: int = 12, profile: bool = True) -> 
     return folder
 
 
-def pdf_text(pdf: Path) -> str:
-    """pdftotext's text of the whole PDF as laid out on the pages (a table's row is one
-    line), its white space collapsed to single spaces."""
-    out = subprocess.run([poppler("pdftotext"), "-layout", str(pdf), "-"], capture_output=True,
-                         text=True, check=True).stdout
+def pdf_text(pdf: Path, page: int | None = None, half: str | None = None) -> str:
+    """pdftotext's text of the PDF as laid out on the pages (a table's row is one line), its
+    white space collapsed to single spaces: every page, or ``page`` alone, whole or its
+    ``half`` ("left" or "right": one of two captions side by side)."""
+    where = [] if page is None else ["-f", str(page), "-l", str(page)]
+    if half is not None:  # A4 in points: 595 × 842
+        where += ["-x", "0" if half == "left" else "298", "-y", "0", "-W", "297", "-H", "842"]
+    out = subprocess.run([poppler("pdftotext"), "-layout", *where, str(pdf), "-"],
+                         capture_output=True, text=True, check=True).stdout
     return " ".join(out.split())
 
 

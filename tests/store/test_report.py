@@ -169,3 +169,32 @@ def test_a_full_disk_leaves_no_file_and_keeps_the_previous_report(tmp_path, smal
     with pytest.raises(SarcoError, match="No space left on device"):
         render_report(folder, out, n_frames=1)
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler.bin", "filler2.bin"]
+
+
+def test_a_twin_scan_reports_its_devices_calibration_fit_and_force(session_copy, tmp_path):
+    """The shared short twin scan (tests/conftest.py): what layered sessions lack."""
+    import csv
+    import json
+
+    import numpy as np
+
+    meta = json.loads((session_copy / "session.json").read_text())
+    res = render_report(session_copy, tmp_path / "r.pdf", n_frames=2)
+    text = pdf_text(res.path)
+    assert len(pdf_pages(res.path, tmp_path / "png")) == res.pages
+    for d in meta["devices"]:  # (a long driver wraps in its cell: its first words)
+        assert f"{d['device']} {' '.join(d['driver'].split()[:4])}" in text
+        assert d["state"] in text
+    fit = meta["fit"]  # its caption and the force plot's, side by side on page 2
+    left, right = (pdf_text(res.path, page=2, half=h) for h in ("left", "right"))
+    assert (f"{fit['n_points']} surface points from the camera, {len(fit['arcs'])} arcs "
+            f"fitted ({fit['method']}); RMS error {fit['rms_error_mm']:.2f} mm") in left
+    cal = meta["device_calibration"]
+    assert f"Source: {cal['source']}" in text
+    with open(session_copy / "telemetry.csv", newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["state"] == "Sweep"]
+    force = np.array([float(r["force_n"]) for r in rows])
+    assert (f"Radial contact force during the sweep {force.mean():.2f} ± {force.std():.2f} N"
+            in text)
+    assert "Radial contact force Fr (gravity-compensated) and its set point" in right
+    assert "No measurement on this frame." in text and len(res.frames_shown) == 2
