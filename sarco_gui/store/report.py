@@ -259,6 +259,9 @@ def _gather(folder: Path, n_frames: int, step: _Steps) -> _Facts:
                "statistics but cannot be shown" if on[int(data.frames['index'][p])] else "")
             for p in first)
         more = f"; and {len(bad) - len(first)} more" if len(bad) > len(first) else ""
+        # the catalog's count of missing files says less than this line: this one replaces it
+        problems = [p for p in problems if "frame files listed in frames.csv are missing"
+                    not in p]
         problems.append(f"{len(bad)} of {data.n_frames} frames cannot be read: {listed}{more}")
     profile = _read_profile(data.folder, problems)
     try:
@@ -738,14 +741,14 @@ def _frames(f: _Facts, s: _Styles, step: _Steps) -> list:
                 f"ψ {d.frames['psi_deg'][p]:+.1f}° · Fr {d.frames['force_n'][p]:.2f} N")
         rows = [["", "Site", "mm", "By"]]
         for j, m in enumerate(ms, 1):
-            sw = f"<font color='{colours.get(m.operator, '#000')}'>■</font>"
+            sw = f"<font color='{colours.get(m.operator, '#000')}'>■</font>&nbsp;{j}"
             conf = (f" <font color='{MUTED}'>conf. {m.confidence:.2f}</font>"
                     if m.confidence is not None else "")
-            rows.append([f"{sw} {j}", _e(site_key(m)), f"{m.thickness_mm:.2f}",
+            rows.append([sw, _e(site_key(m)), f"{m.thickness_mm:.2f}",
                          _e(m.operator) + conf])
         block = [_p(head, s.small), _image(png, 86, hmm)]
         if ms:
-            block.append(_table(rows, [7 * mm, 27 * mm, 10 * mm, 42 * mm], s,
+            block.append(_table(rows, [9 * mm, 27 * mm, 10 * mm, 40 * mm], s,
                                 right={2}, zebra=False))
         else:
             block.append(_p("No measurement on this frame.", s.caption))
