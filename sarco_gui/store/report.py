@@ -61,11 +61,31 @@ from sarco_gui.records import State
 from sarco_gui.store import report_figures as F
 from sarco_gui.store.auto_measure import PROFILE_NAME
 from sarco_gui.store.catalog import SessionData, live_state, open_session, simulated_phantom
-from sarco_gui.store.measurements import Measurement, MeasurementBook, is_automatic
+from sarco_gui.store.measurements import (
+    Measurement,
+    MeasurementBook,
+    Outline,
+    is_automatic,
+    read_outlines,
+    region_key,
+)
 from sarco_gui.store.measurements import read_measurements as _read_measurements
 from sarco_gui.store.panorama_file import PanoramaInfo, load_panorama
-from sarco_gui.store.reliability import ALL_SITES, Reliability, session_reliability
-from sarco_gui.store.statistics import ALL_OPERATORS, StatRow, site_key, site_statistics
+from sarco_gui.store.reliability import (
+    ALL_SITES,
+    CSA_SCOPE,
+    Reliability,
+    csa_reliability,
+    session_reliability,
+)
+from sarco_gui.store.statistics import (
+    ALL_OPERATORS,
+    CsaRow,
+    StatRow,
+    csa_statistics,
+    site_key,
+    site_statistics,
+)
 from sarco_gui.store.summary import summarize
 from sarco_gui.vocabulary import session_state_label
 
@@ -116,6 +136,8 @@ class _Facts:
     measurements: list[Measurement]
     stats: list[StatRow]
     reliability: dict[str, Reliability | str]  # scope → result, or why there is none
+    outlines: list[Outline]  # the cross-sectional areas outlined on the panorama
+    csa: list[CsaRow]
     reviews: Counter  # verdict → number of automatic lines (as the last verdict per reviewer)
     bad_frames: dict[int, str]  # frame position → why it cannot be read
     shown: list[int]  # positions of the representative frames
@@ -245,6 +267,13 @@ def _gather(folder: Path, n_frames: int, step: _Steps) -> _Facts:
             rel[scope] = session_reliability(ms, scope)
         except ReliabilityError as exc:
             rel[scope] = str(exc)
+    outlines = read_outlines(data.folder)[0]  # (its problems are the book's, listed once)
+    csa = csa_statistics(outlines)
+    if outlines:
+        try:
+            rel[CSA_SCOPE] = csa_reliability(outlines)
+        except ReliabilityError as exc:
+            rel[CSA_SCOPE] = str(exc)
     reviews: Counter = Counter()
     if ms:
         book = MeasurementBook(data.folder, "report")  # reads the log; writes nothing
@@ -270,8 +299,8 @@ def _gather(folder: Path, n_frames: int, step: _Steps) -> _Facts:
         problems.append(f"the panorama is left out: {exc}")
         pano = None
     shown = _pick_frames(data, ms, bad, n_frames)
-    return _Facts(data, meta, state, summary, ms, stats, rel, reviews, bad, shown, profile,
-                  pano, problems)
+    return _Facts(data, meta, state, summary, ms, stats, rel, outlines, csa, reviews, bad,
+                  shown, profile, pano, problems)
 
 
 # ------------------------------------------------------------------------------ layout
@@ -510,7 +539,14 @@ def _results(f: _Facts, s: _Styles) -> list:
                       "“Statistics”). The automatic measurement counts as an operator "
                       "of its own, <i>auto (…)</i>.", s.caption))
     areas = (f.panorama.meta.get("areas_cm2") or {}) if f.panorama else {}
-    if areas:
+    csa_avg = [r for r in f.csa if r.operator == ALL_OPERATORS]
+    if csa_avg:
+        out.append(_p("Cross-sectional area outlined on the panorama: " + "; ".join(
+            f"<b>{_e(r.region)}</b> {r.mean_cm2:.2f}"
+            + (f" ± {r.sd_cm2:.2f}" if r.sd_cm2 is not None else "")
+            + f" cm² ({r.n_operators} operator{'s' if r.n_operators > 1 else ''})"
+            for r in csa_avg) + " — mean ± SD between operators.", s.body))
+    elif areas:
         out.append(_p("Cross-sectional area from the panorama's automatic outline: " +
                       "; ".join(f"<b>{_e(k)}</b> {v:.2f} cm²" for k, v in areas.items()),
                       s.body))
@@ -821,9 +857,16 @@ def _panorama(f: _Facts, s: _Styles, step: _Steps) -> list:
     ratio = rows / max(cols, 1)
     w = 120.0
     h = float(np.clip(w * ratio * 0.9 + 10, 50, 120))
-    png = F.panorama_png(pm.image, pm.coverage, pm.grid.origin_mm, pm.grid.pixel_mm,
-                         pano.outlines, pano.meta.get("areas_cm2") or {}, width_mm=w,
-                         height_mm=h)
+    if f.outlines:  # the outlines recorded in the measurement book, by operator
+        colours = F.operator_colours(_operators(f.outlines))
+        drawn = [(f"{region_key(o)} — {o.operator}", np.asarray(o.polygon_mm, dtype=float),
+                  o.area_cm2, colours[o.operator], o.automatic) for o in f.outlines]
+    else:  # the automatic outlines panorama.json proposes
+        areas = pano.meta.get("areas_cm2") or {}
+        drawn = [(name, poly, areas.get(name), F.OUTLINE_COLOURS[i % len(F.OUTLINE_COLOURS)],
+                  False) for i, (name, poly) in enumerate(pano.outlines.items())]
+    png = F.panorama_png(pm.image, pm.coverage, pm.grid.origin_mm, pm.grid.pixel_mm, drawn,
+                         width_mm=w, height_mm=h)
     out.append(_image(png, w, h))
     meta = pano.meta
     left = ", ".join(f"{n} {why}" for why, n in (meta.get("frames_left_out") or {}).items())
@@ -831,25 +874,25 @@ def _panorama(f: _Facts, s: _Styles, step: _Steps) -> list:
            f"by their poses at {meta.get('pixel_mm', 0):.2f} mm per pixel"
            + (f" (left out: {_e(left)})" if left else "")
            + f"; calibration: {_e((meta.get('calibration') or {}).get('source', '?'))}. ")
-    if meta.get("areas_cm2"):
+    if f.outlines:
+        cap += (f"{len(f.outlines)} outline(s) from the measurement book (the review's "
+                "Panorama · CSA page): a clinician's solid, the algorithm's dashed; areas "
+                "inside them, statistics under “Statistics”.")
+    elif meta.get("areas_cm2"):
         cap += ("Outlines found automatically (" + _e(meta.get("outline_algorithm", "")) +
-                ") from the frames' layer boundaries; areas inside them.")
+                ") from the frames' layer boundaries, not yet reviewed; areas inside them.")
     elif "areas_cm2" in meta:
         cap += "No layer was outlined automatically."
     out.append(_p(cap, s.caption))
     return out
 
 
-def _statistics(f: _Facts, s: _Styles, step: _Steps) -> list:
+def _table4(f: _Facts, s: _Styles) -> list:
+    """The paper's Table 4: per site, each operator's angles, mean and SD, and the average."""
     from reportlab.lib import colors  # noqa: PLC0415
     from reportlab.lib.units import mm  # noqa: PLC0415
-    from reportlab.platypus import Spacer  # noqa: PLC0415
 
-    out = [_p("Statistics", s.h2)]
-    if not f.stats:
-        out.append(_p("No measurements.", s.body))
-        return out
-    out.append(_p("Thickness per site and operator (Table 4)", s.h3))
+    out = [_p("Thickness per site and operator (Table 4)", s.h3)]
     rows = [["Site", "Operator", "Angles", "Mean (mm)", "SD (mm)", "Pooled SD (mm)"]]
     extra = []
     last = None
@@ -869,11 +912,45 @@ def _statistics(f: _Facts, s: _Styles, step: _Steps) -> list:
                   "Average: the mean of the operators' means and of their SDs, and the pooled "
                   "SD of every operator's per-angle values together (sarco session stats).",
                   s.caption))
+    return out
+
+
+def _statistics(f: _Facts, s: _Styles, step: _Steps) -> list:
+    from reportlab.lib import colors  # noqa: PLC0415
+    from reportlab.lib.units import mm  # noqa: PLC0415
+    from reportlab.platypus import Spacer  # noqa: PLC0415
+
+    out = [_p("Statistics", s.h2)]
+    if not f.stats and not f.csa:
+        out.append(_p("No measurements.", s.body))
+        return out
+    if f.stats:
+        out += _table4(f, s)
+
+    if f.csa:
+        out.append(_p("Cross-sectional area per region and operator", s.h3))
+        rows = [["Region", "Operator", "Outlines", "Mean (cm²)", "SD (cm²)"]]
+        extra, last = [], None
+        for r in f.csa:
+            avg = r.operator == ALL_OPERATORS
+            rows.append(["" if r.region == last else f"<b>{_e(r.region)}</b>",
+                         f"<b>Average</b> ({r.n_operators})" if avg else _e(r.operator),
+                         str(r.n_outlines), f"<b>{r.mean_cm2:.2f}</b>" if avg else
+                         f"{r.mean_cm2:.2f}", _num(r.sd_cm2)])
+            last = r.region
+            if avg:
+                extra.append(("LINEBELOW", (0, len(rows) - 1), (-1, len(rows) - 1), 0.5,
+                              colors.HexColor(RULE)))
+        out.append(_table(rows, [44 * mm, 58 * mm, 20 * mm, 28 * mm, 28 * mm], s,
+                          right={2, 3, 4}, zebra=False, extra=extra))
+        out.append(_p("An operator's outlines of a region averaged; Average: the mean of the "
+                      "operators' means, its SD between operators (sarco session stats).",
+                      s.caption))
     step(0.8, "reliability")
     out.append(_p("Reliability between operators", s.h3))
     rows = [["Sites", "Raters", "Targets used", "ICC(2,1) [95 % CI]", "ICC(3,1) [95 % CI]",
-             "SEM (mm)", "MDC95 (mm)"]]
-    ba_rows = [["Sites", "A", "B", "n", "Bias (mm) [95 % CI]", "SD", "Limits of agreement"]]
+             "SEM", "MDC95"]]
+    ba_rows = [["Sites", "A", "B", "n", "Bias [95 % CI]", "SD", "Limits of agreement"]]
     why = []
     first_ba = None
     for scope, rel in f.reliability.items():
@@ -903,7 +980,9 @@ def _statistics(f: _Facts, s: _Styles, step: _Steps) -> list:
                       "ICC(2,1): two-way random, absolute agreement; "
                       "ICC(3,1): two-way mixed, consistency (Shrout &amp; Fleiss 1979); SEM = "
                       "SD·√(1 − ICC(2,1)); MDC95 = 1.96·√2·SEM; limits of agreement = bias ± "
-                      "1.96 SD (Bland &amp; Altman).", s.caption))
+                      "1.96 SD (Bland &amp; Altman). SEM, MDC95, bias, SD and limits in mm; "
+                      "in cm² on the cross-sectional area's rows (CSA: a target is a region).",
+                      s.caption))
         if first_ba is not None and first_ba.n >= 2:
             png = F.bland_altman_png(first_ba.means, first_ba.differences, first_ba.bias,
                                      (first_ba.loa_low, first_ba.loa_high),

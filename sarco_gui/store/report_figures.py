@@ -193,11 +193,10 @@ def profile_png(theta_deg: np.ndarray, curves: dict[str, np.ndarray],
 
 
 def panorama_png(image: np.ndarray, coverage: np.ndarray, origin_mm: tuple[float, float],
-                 pixel_mm: float, outlines: dict[str, np.ndarray],
-                 areas_cm2: dict[str, float], width_mm: float = 120,
+                 pixel_mm: float, outlines: Sequence[tuple], width_mm: float = 120,
                  height_mm: float = 100) -> bytes:
     """The compounded panorama in robot mm (x right, y up; white where no frame covers the
-    plane) with the automatic outlines and their areas."""
+    plane) with outlines: ``(label, (N, 2) polygon mm, area cm² or None, colour, dashed)``."""
     rows, cols = image.shape
     x0, y0 = origin_mm
     p = pixel_mm
@@ -211,18 +210,20 @@ def panorama_png(image: np.ndarray, coverage: np.ndarray, origin_mm: tuple[float
     ax.grid(False)
     ax.imshow(rgba, extent=extent, interpolation="bilinear")
     handles = []
-    for i, (name, poly) in enumerate(outlines.items()):
-        c = OUTLINE_COLOURS[i % len(OUTLINE_COLOURS)]
-        xy = np.vstack([poly, poly[:1]]) if len(poly) else poly
-        ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.0)
-        a = areas_cm2.get(name)
-        handles.append(Line2D([], [], color=c, lw=1.5,
-                              label=f"{name}: {a:.2f} cm²" if a is not None else name))
+    for label, poly, area, colour, dashed in outlines:
+        poly = np.asarray(poly, dtype=float).reshape(-1, 2)
+        if not len(poly):
+            continue
+        xy = np.vstack([poly, poly[:1]])
+        ls = "--" if dashed else "-"
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.0, ls=ls)
+        handles.append(Line2D([], [], color=colour, lw=1.5, ls=ls,
+                              label=f"{label}: {area:.2f} cm²" if area is not None else label))
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)", fontsize=FONT)
     ax.set_ylabel("y (mm)", fontsize=FONT)
     if handles:
-        ax.legend(handles=handles, fontsize=FONT - 1, loc="lower center", framealpha=0.9)
+        ax.legend(handles=handles, fontsize=FONT - 1.5, loc="lower center", framealpha=0.9)
     fig.tight_layout(pad=0.4)
     return _png(fig)
 

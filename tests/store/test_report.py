@@ -6,9 +6,9 @@ import pytest
 
 from sarco_gui.errors import SarcoError, SessionFormatError
 from sarco_gui.records import SessionStarted
-from sarco_gui.store.measurements import read_measurements
+from sarco_gui.store.measurements import MeasurementBook, read_measurements, read_outlines
 from sarco_gui.store.panorama_file import make_panorama
-from sarco_gui.store.reliability import session_reliability
+from sarco_gui.store.reliability import csa_reliability, session_reliability
 from sarco_gui.store.report import ReportCancelled, render_report
 from sarco_gui.store.session import SessionWriter
 from tests.store.report_tools import (
@@ -36,6 +36,12 @@ def report(tmp_path_factory):
     d = tmp_path_factory.mktemp("report")
     folder = measured_session(d / "20261220-100000_PX-7731_abc123")
     make_panorama(folder, outlines=False)
+    for who, extra in ((ADA, 0.0), (BEN, 1.0)):  # rectangles on the panorama, in mm
+        book = MeasurementBook(folder, who)
+        book.add_outline("rectus femoris", [(-5, 40), (5, 40), (5, 60 + 2 * extra),
+                                            (-5, 60 + 2 * extra)])  # 2.00 / 2.20 cm²
+        book.add_outline("subcutaneous fat", [(-5, 62), (0, 62), (0, 82 + extra),
+                                              (-5, 82 + extra)])  # 1.00 / 1.05 cm²
     progress = []
     res = render_report(folder, d / "out.pdf", progress=lambda s, f: progress.append((s, f)))
     return folder, res, pdf_text(res.path), progress
@@ -73,6 +79,14 @@ def test_the_text_names_the_subject_operators_sites_and_their_numbers(report):
     assert "found on 10 of 12 frames" in text
     assert "12 of 12 frames compounded" in text
     assert "None: every file of the session was read in full." in text
+    # the cross-sectional areas outlined on the panorama: RF 2.00 / 2.20, fat 1.00 / 1.05 cm²
+    assert f"rectus femoris {ADA} 1 2.00" in text and f"{BEN} 1 2.20" in text
+    assert "Average (2) 2 2.10 0.14" in text and "Average (2) 2 1.02 0.04" in text
+    assert "rectus femoris 2.10 ± 0.14 cm² (2 operators)" in text  # page 1
+    csa = csa_reliability(read_outlines(folder)[0])
+    assert f"CSA: all regions 2 2 of 2 {csa.icc2_1.value:.3f}" in text
+    assert "2 outline(s) from the measurement book" not in text  # 4 of them
+    assert "4 outline(s) from the measurement book" in text
 
 
 def test_representative_frames_are_spread_over_theta_among_the_measured(report):
