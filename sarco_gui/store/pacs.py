@@ -154,6 +154,7 @@ class SendReport:
     outcomes: list[StoreOutcome] = field(default_factory=list)
     associations: int = 0
     echo_ms: float | None = None
+    cancelled: bool = False
 
     @property
     def stored(self) -> list[StoreOutcome]:
@@ -170,6 +171,7 @@ class SendReport:
     def as_dict(self) -> dict:
         return {"pacs": self.pacs, "ok": self.ok, "n_stored": len(self.stored),
                 "n_failed": len(self.failed), "associations": self.associations,
+                "cancelled": self.cancelled,
                 "echo_ms": self.echo_ms, "files": [o.as_dict() for o in self.outcomes]}
 
 
@@ -315,9 +317,12 @@ def _read(path: Path):
 
 def send_files(paths: Sequence[Path], pacs: PacsAddress, *, retries: int = 2,
                retry_wait_s: float = 1.0,
-               progress: Callable[[int, int, str], None] | None = None) -> SendReport:
+               progress: Callable[[int, int, str], None] | None = None,
+               cancelled: Callable[[], bool] | None = None) -> SendReport:
     """C-STORE every file of ``paths`` (see the module). Raises PacsError when nothing could
-    be sent at all (unreachable, rejected); otherwise the report says what was stored."""
+    be sent at all (unreachable, rejected); otherwise the report says what was stored.
+    ``cancelled()`` is asked before each file: True stops there (what was stored stays
+    stored; the rest is reported "not sent: cancelled", ``report.cancelled``)."""
     if not paths:
         raise PacsError(f"{pacs}: nothing to send")
     report = SendReport(pacs=str(pacs))
@@ -352,9 +357,12 @@ def send_files(paths: Sequence[Path], pacs: PacsAddress, *, retries: int = 2,
             raise
         report.associations += 1
         try:
-            pending, last_error = _store_pending(assoc, heads, pending, report, progress)
+            pending, last_error = _store_pending(assoc, heads, pending, report, progress,
+                                                 cancelled)
         finally:
             _close(assoc)
+        if report.cancelled:
+            return report
     if pending:
         if not report.stored and report.associations == 0:
             tries = f" (tried {retries + 1} times)" if retries else ""
@@ -366,12 +374,17 @@ def send_files(paths: Sequence[Path], pacs: PacsAddress, *, retries: int = 2,
     return report
 
 
-def _store_pending(assoc, heads, pending, report, progress):
+def _store_pending(assoc, heads, pending, report, progress, cancelled=None):
     accepted = {cx.abstract_syntax for cx in assoc.accepted_contexts}
     still, last_error = [], ""
     for n, k in enumerate(pending):
         path, sop_class, _uid = heads[k]
         o = report.outcomes[k]
+        if cancelled is not None and cancelled():
+            for j in pending[n:]:
+                report.outcomes[j].message = "not sent: cancelled"
+            report.cancelled = True
+            return [], "cancelled"
         if sop_class not in accepted:
             o.message = f"the PACS does not accept {_name(sop_class)} (presentation context " \
                         "rejected)"

@@ -40,7 +40,7 @@ def test_export_report_runs_off_the_gui_thread_with_progress(qtbot, session, tmp
         pass
     timer.stop()
     assert sig.args == ["written"] and win.report_export is None and win.report_btn.isEnabled()
-    assert job._thread.name == "pdf-report" and not job.running()
+    assert job._thread.name == "export-report" and not job.running()
     assert len(ticks) >= 10  # the GUI thread was free all along
     values = [v for v, _ in ticks]
     assert values == sorted(values) and any(0 < v < 1000 for v in values)

@@ -57,6 +57,7 @@ from PySide6.QtWidgets import (
     QListWidgetItem,
     QMainWindow,
     QMenu,
+    QMessageBox,
     QProgressDialog,
     QPushButton,
     QSlider,
@@ -67,6 +68,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from sarco_gui.errors import SarcoError
 from sarco_gui.gui.panels import (
     CloudPanel,
     ProfilePanel,
@@ -143,6 +145,7 @@ class ReviewWindow(QMainWindow):
             panel.follow()
         self.progress_dialog: QProgressDialog | None = None
         self.report_export: ReportExport | None = None  # a report being made
+        self.export_job = None  # a DICOM / Slicer / CSV export or a PACS send under way
         # an automatic line's right-click menu: one for the window's life, its child, acting
         # on the line it was last opened on (menus made per click and deleted on closing
         # crashed PySide6's garbage collection of their wrappers now and then)
@@ -375,6 +378,12 @@ class ReviewWindow(QMainWindow):
         session = self.menuBar().addMenu("&Session")
         self.report_action = session.addAction("&Export report (PDF) …",
                                                self.choose_report_file)
+        self.export_actions = [
+            session.addAction("Export &DICOM …", self.choose_dicom_folder),
+            session.addAction("Export for 3D &Slicer …", self.choose_slicer_file),
+            session.addAction("Export &CSV …", self.choose_csv_file),
+            session.addAction("Se&nd to PACS …", self.choose_pacs),
+        ]
         m = self.menuBar().addMenu("&Measure")
         self.menu_actions = {
             "auto frame": m.addAction("&Auto-measure this frame\tCtrl+M",
@@ -1050,10 +1059,118 @@ class ReviewWindow(QMainWindow):
             self.statusBar().showMessage(f"Report not written: {job.error}" + audit)
         job.deleteLater()
 
+    # --- the other exports (DICOM, 3D Slicer, CSV, PACS) ----------------------------------
+    def choose_dicom_folder(self) -> None:
+        parent = QFileDialog.getExistingDirectory(self, "Export DICOM into a new folder in …",
+                                                  str(self.data.folder.parent))
+        if not parent:
+            return
+        ask = QMessageBox.question(
+            self, "Export DICOM", "De-identify the files (DICOM PS3.15 basic profile: no "
+            "pseudonym, operator, dates or identifiers of this session in them)?",
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No
+            | QMessageBox.StandardButton.Cancel, QMessageBox.StandardButton.No)
+        if ask == QMessageBox.StandardButton.Cancel:
+            return
+        self.export_dicom(Path(parent) / f"{self.data.folder.name}-dicom",
+                          ask == QMessageBox.StandardButton.Yes)
+
+    def choose_slicer_file(self) -> None:
+        path, chosen = QFileDialog.getSaveFileName(
+            self, "Export for 3D Slicer", str(self.data.folder.parent /
+                                              f"{self.data.folder.name}.seq.mha"),
+            "PLUS sequence metafile (*.seq.mha);;NRRD sequence (*.seq.nrrd)")
+        if path:
+            if not path.lower().endswith((".seq.mha", ".seq.nrrd")):
+                path += ".seq.nrrd" if "nrrd" in chosen else ".seq.mha"
+            self.export_slicer(Path(path))
+
+    def choose_csv_file(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export CSV", str(self.data.folder.parent /
+                                    f"{self.data.folder.name}-measurements.csv"),
+            "CSV files (*.csv)")
+        if path:
+            self.export_csv(Path(path if path.lower().endswith(".csv") else path + ".csv"))
+
+    def choose_pacs(self) -> None:
+        from sarco_gui.gui.dialogs.pacs_dialog import PacsDialog  # noqa: PLC0415
+
+        dlg = PacsDialog(self)
+        if dlg.exec():
+            self.send_to_pacs(*dlg.values())
+
+    def export_dicom(self, out: str | Path, deidentify: bool = False):
+        from sarco_gui.gui.windows.session_export import dicom_job  # noqa: PLC0415
+
+        return self._start_export(lambda: dicom_job(self.data.folder, Path(out), deidentify))
+
+    def export_slicer(self, out: str | Path):
+        from sarco_gui.gui.windows.session_export import slicer_job  # noqa: PLC0415
+
+        return self._start_export(lambda: slicer_job(self.data.folder, Path(out)))
+
+    def export_csv(self, out: str | Path):
+        from sarco_gui.gui.windows.session_export import csv_job  # noqa: PLC0415
+
+        return self._start_export(lambda: csv_job(self.data.folder, Path(out)))
+
+    def send_to_pacs(self, pacs: str, aet: str, calling_aet: str = "",
+                     deidentify: bool = False):
+        from sarco_gui.gui.windows.session_export import send_job  # noqa: PLC0415
+
+        return self._start_export(lambda: send_job(self.data.folder, pacs, aet, calling_aet,
+                                                   deidentify))
+
+    def _start_export(self, make):
+        """Start one export (``make()`` builds its job; a bad address or name is said in the
+        status bar); None while another export, a report or Auto-measure all runs."""
+        from sarco_gui.gui.windows.session_export import BackgroundExport  # noqa: PLC0415
+
+        if (self.export_job is not None or self.report_export is not None
+                or self.progress_dialog is not None):
+            return None
+        try:
+            job_spec = make()
+        except SarcoError as exc:
+            self.statusBar().showMessage(f"Not exported: {exc}")
+            return None
+        self.set_playing(False)
+        self.play_btn.setChecked(False)
+        job = BackgroundExport(self.data.folder, job_spec, self, self.book.operator)
+        job.finished.connect(self._export_finished)
+        self.export_job = job
+        for a in self.export_actions:
+            a.setEnabled(False)
+        job.start()
+        return job
+
+    def _export_finished(self, outcome: str) -> None:
+        job, self.export_job = self.export_job, None
+        for a in self.export_actions:
+            a.setEnabled(True)
+        self.activateWindow()
+        if job is None:
+            return
+        audit = (f" (not recorded in the audit trail: {job.audit_warning})"
+                 if job.audit_warning else "")
+        if outcome == "written":
+            self.statusBar().showMessage(job.message + audit)
+        elif outcome == "cancelled":
+            self.statusBar().showMessage(f"{job.job.title} cancelled: "
+                                         + (job.message or "nothing was written") + audit)
+        else:
+            self.statusBar().showMessage(f"{job.job.title} failed: "
+                                         f"{job.error or job.message}" + audit)
+        job.deleteLater()
+
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt API
         if self.report_export is not None:  # a report being made: stopped, nothing written
             self.report_export.cancel()
             self.report_export.wait(10)
+        if self.export_job is not None:
+            self.export_job.cancel()
+            self.export_job.wait(10)
         self._profile_timer.stop()
         self._play.stop()
         self.model.profile.close()
