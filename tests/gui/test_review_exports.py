@@ -70,8 +70,8 @@ def test_cancel_writes_no_dicom_and_says_so(qtbot, session, tmp_path):
 
 
 def test_send_to_a_pacs_stores_every_file_and_a_bad_address_is_one_line(qtbot, session):
-    from tests.store.test_pacs_scp import Scp
     from sarco_gui.store.dicom_export import SECONDARY_CAPTURE, US_MULTIFRAME
+    from tests.store.test_pacs_scp import Scp
 
     comprehensive_sr = "1.2.840.10008.5.1.4.1.1.88.33"
     scp = Scp([US_MULTIFRAME, SECONDARY_CAPTURE, comprehensive_sr]).start()
