@@ -152,9 +152,10 @@ def identity_from_session(meta: dict, folder: Path | None = None) -> StudyIdenti
     """The identifiers a session's ``session.json`` gives: the subject pseudonym as patient ID
     and name, the session id as study ID, ``started_at`` as the study's date and time.
 
-    This is the one place the export takes identifiers from; the catalog (subjects with their
-    pseudonym and hospital ID kept apart) will hand :func:`export_session` its own
-    :class:`StudyIdentity` instead.
+    This is the one place the export takes identifiers from. The patient ID is the hospital's
+    ID when the sessions folder's catalog links one to the pseudonym (``sarco catalog subject``,
+    ``identities.jsonl``, kept apart from the session folders), else the pseudonym; the
+    patient name is always the pseudonym. A de-identified export replaces both.
     """
     subject = str(meta.get("subject") or "").strip() or "anonymous"
     session_id = str(meta.get("session_id") or "").strip()
@@ -169,6 +170,10 @@ def identity_from_session(meta: dict, folder: Path | None = None) -> StudyIdenti
     # "anonymous" (the scan's default) is no one in particular: as a patient ID it would put
     # every anonymous session under one patient in a PACS; each session is its own
     patient_id = subject if subject != "anonymous" else f"anonymous-{session_id}"
+    if folder is not None and subject != "anonymous":  # the hospital's ID, from the catalog
+        from sarco_gui.store.registry import hospital_id_of, root_of  # noqa: PLC0415
+
+        patient_id = hospital_id_of(subject, root_of(folder)) or patient_id
     return StudyIdentity(patient_id=patient_id[:64], patient_name=subject,
                          study_id=session_id[:16], accession_number="",
                          study_description=f"Sarcopenia ultrasound scan{what}",

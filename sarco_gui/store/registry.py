@@ -56,6 +56,7 @@ from sarco_gui.store.measurements import LOG_NAME, read_measurements
 from sarco_gui.store.session import is_recording
 
 __all__ = ["DB_NAME", "IDENTITIES_NAME", "JOURNAL_NAME", "MIGRATIONS", "SCHEMA_VERSION",
+           "hospital_id_of",
            "TRASH_DIR", "AuditEntry", "CatalogEntry", "Registry", "SyncReport", "catalog_path",
            "record_export", "root_of", "session_closed"]
 
@@ -1199,6 +1200,25 @@ def _journal_mentions_catalog(root: Path) -> bool:
 
 
 # --- what other modules call ------------------------------------------------------------
+def hospital_id_of(pseudonym: str, root: str | Path) -> str | None:
+    """The hospital ID linked to ``pseudonym`` in the sessions folder ``root``
+    (``identities.jsonl``: the last line for it wins; an unlinked one is None), read without
+    opening the catalog — what an export needs, and only when it is not de-identified."""
+    path = Path(root) / IDENTITIES_NAME
+    if not path.is_file():
+        return None
+    found: str | None = None
+    lines, _, _ = _read_lines(path, 0, 1)
+    for _n, raw in lines:
+        try:
+            ev = json.loads(raw.decode("utf-8"))
+            if str(ev["pseudonym"]) == pseudonym:
+                found = None if ev["hospital_id"] is None else str(ev["hospital_id"])
+        except (ValueError, UnicodeDecodeError, KeyError, TypeError):
+            continue
+    return found
+
+
 def record_export(session: str | Path, *, kind: str, destination: str | Path, operator: str,
                   outcome: str = "done", details: dict | None = None) -> dict:
     """Record that ``session`` (a session folder) was exported: what (``kind``, e.g.

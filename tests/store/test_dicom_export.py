@@ -445,3 +445,23 @@ def test_a_phantom_session_says_its_body_part_is_unpaired_and_validates(tmp_path
         errors, warnings = dciodvfy(f.path)
         assert errors == [], f"{f.path.name}: {errors}"
         assert unexpected(warnings) == [], f"{f.path.name}: {unexpected(warnings)}"
+
+
+def test_the_patient_id_is_the_catalogs_hospital_id_and_deidentification_removes_it(tmp_path):
+    from sarco_gui.store.registry import Registry
+
+    root = tmp_path / "sessions"
+    root.mkdir()
+    s = session_with_results(root / "s", n_frames=4, panorama=False)
+    subject = json.loads((s / "session.json").read_text())["subject"]
+    reg = Registry.open(root)
+    try:
+        reg.set_hospital_id(subject, "H-0099812", "Dr X")
+    finally:
+        reg.close()
+    res = export_session(s, tmp_path / "out")
+    us = read_strict(next(f.path for f in res.files if f.kind == "ultrasound"))
+    assert us.PatientID == "H-0099812" and str(us.PatientName).rstrip("^") == subject
+    res = export_session(s, tmp_path / "deid", deidentify_files=True)
+    for f in res.files:
+        assert b"H-0099812" not in f.path.read_bytes()
