@@ -26,6 +26,10 @@ def add_action(actions) -> None:
     p.add_argument("--skip-damaged-frames", action="store_true",
                    help="leave out frames that cannot be read (and say so) instead of "
                         "refusing to export")
+    p.add_argument("--with-report", action="store_true",
+                   help="make the session's PDF report (as 'sarco export report') and "
+                        "encapsulate it too (not with --deidentify: the report names the "
+                        "subject)")
     p.add_argument("--report-pdf", type=Path, metavar="FILE",
                    help="also encapsulate this report PDF (Encapsulated PDF)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -40,9 +44,26 @@ def cmd_export_dicom(args: argparse.Namespace) -> int:
     from sarco_gui.store.dicom_export import export_session  # noqa: PLC0415
 
     kind = "dicom (de-identified)" if args.deidentify else "dicom"
-    res = audited(args, args.session, kind, args.out, lambda: export_session(
-        args.session, args.out, deidentify_files=args.deidentify, report_pdf=args.report_pdf,
-        skip_damaged=args.skip_damaged_frames))
+    def run():
+        if not args.with_report:
+            return export_session(args.session, args.out, deidentify_files=args.deidentify,
+                                  report_pdf=args.report_pdf,
+                                  skip_damaged=args.skip_damaged_frames)
+        import tempfile  # noqa: PLC0415
+
+        from sarco_gui.errors import SarcoError  # noqa: PLC0415
+        from sarco_gui.store.report import render_report  # noqa: PLC0415
+
+        if args.deidentify or args.report_pdf:
+            raise SarcoError("--with-report makes the report itself: not with --report-pdf, "
+                             "nor with --deidentify (the report names the subject)")
+        with tempfile.TemporaryDirectory(prefix="sarco-report-") as tmp:
+            pdf = Path(tmp) / "report.pdf"
+            render_report(args.session, pdf)
+            return export_session(args.session, args.out, report_pdf=pdf,
+                                  skip_damaged=args.skip_damaged_frames)
+
+    res = audited(args, args.session, kind, args.out, run)
     if args.json:
         print(json.dumps(res.as_dict(), indent=2))
         return 0

@@ -529,6 +529,17 @@ def _ultrasound_dataset(session, ident: StudyIdentity, stack: np.ndarray, rows: 
 
 
 # --- the panorama -----------------------------------------------------------------------------
+def _panorama_grid(folder: Path):
+    """The panorama's grid (robot mm ↔ its pixels), or None when its JSON has none."""
+    from sarco_gui.store.panorama_file import load_panorama  # noqa: PLC0415
+
+    try:
+        info = load_panorama(folder)
+    except SarcoError:
+        return None
+    return None if info is None else info.panorama.grid
+
+
 def _panorama(folder: Path) -> tuple[np.ndarray, tuple[float, float]] | None:
     png, js = folder / "panorama.png", folder / "panorama.json"
     if not png.exists() and not js.exists():
@@ -606,6 +617,7 @@ SITE_CODES = {
     "rectus femoris": ("RECTFEM", "rectus femoris"),
     "vastus intermedius": ("VASTINT", "vastus intermedius"),
     "custom": ("CUSTOM", "custom site"),
+    "bean curd": ("BEANCURD", "bean-curd block"),  # a CSA region (the block's cross-section)
 }
 LOCAL_SCHEME = "99SARCO"
 """The sites are coded in a local coding scheme (PS3.16 8.2: a designator starting "99");
@@ -624,8 +636,78 @@ def _item(rel: str | None, vtype: str, name=None, **values):
     return ds
 
 
-def _measurement_groups(ms, frame_numbers: dict[int, int], us_ref, ident: StudyIdentity):
+def _observer(operator: str) -> list:
+    """TID 1002's observer context of one measurement: the algorithm as a device, a person by
+    name."""
     from sarco_gui.store.measurements import is_automatic  # noqa: PLC0415
+
+    if is_automatic(operator):
+        return [
+            _item("HAS OBS CONTEXT", "CODE", ("121005", "DCM", "Observer Type"),
+                  ConceptCodeSequence=[_code("121007", "DCM", "Device")]),
+            _item("HAS OBS CONTEXT", "UIDREF", ("121012", "DCM", "Device Observer UID"),
+                  UID=_uid("device", operator)),
+            _item("HAS OBS CONTEXT", "TEXT", ("121013", "DCM", "Device Observer Name"),
+                  TextValue=operator[:64]),
+        ]
+    return [
+        _item("HAS OBS CONTEXT", "CODE", ("121005", "DCM", "Observer Type"),
+              ConceptCodeSequence=[_code("121006", "DCM", "Person")]),
+        _item("HAS OBS CONTEXT", "PNAME", ("121008", "DCM", "Person Observer Name"),
+              PersonName=_pn(operator)),
+    ]
+
+
+def _outline_groups(outlines, pano_ref, grid) -> list:
+    """One measurement group per cross-sectional area outline: its region, who drew it, the
+    area in cm² and, when the panorama is exported too, the polygon on it (DICOM image
+    coordinates of the Secondary Capture, closed: the first point repeated)."""
+    pydicom = _pydicom()
+    groups, counts = [], {}
+    for o in outlines:
+        counts[o.region] = counts.get(o.region, 0) + 1
+        code, meaning = SITE_CODES.get(o.region, SITE_CODES["custom"])
+        if o.region == "custom" and o.label:
+            meaning = f"custom: {o.label}"[:64]
+        g = _item("CONTAINS", "CONTAINER", ("125007", "DCM", "Measurement Group"),
+                  ContinuityOfContent="SEPARATE")
+        content = [
+            _item("HAS OBS CONTEXT", "TEXT", ("112039", "DCM", "Tracking Identifier"),
+                  TextValue=f"{o.region} area {counts[o.region]}"[:64]),
+            _item("HAS OBS CONTEXT", "UIDREF", ("112040", "DCM", "Tracking Unique Identifier"),
+                  UID=f"2.25.{int(o.id, 16)}" if _is_hex32(o.id) else _uid("outline", o.id)),
+            *_observer(o.operator),
+            _item("HAS CONCEPT MOD", "CODE", ("363698007", "SCT", "Finding Site"),
+                  ConceptCodeSequence=[_code(code, LOCAL_SCHEME, meaning)]),
+        ]
+        num = _item("CONTAINS", "NUM", ("42798000", "SCT", "Area"))
+        mv = pydicom.Dataset()
+        mv.NumericValue = _ds_full(round(o.area_cm2, 4))
+        mv.FloatingPointValue = float(o.area_cm2)
+        mv.MeasurementUnitsCodeSequence = [_code("cm2", "UCUM", "square centimeter")]
+        num.MeasuredValueSequence = [mv]
+        if pano_ref is not None and grid is not None:
+            # DICOM's image coordinates: (0, 0) the top left corner of the image, so the
+            # centre of the grid's pixel (c, r) is at (c + ½, r + ½)
+            cr = grid.to_pixels(np.asarray(o.polygon_mm, dtype=float)) + 0.5
+            cr = np.vstack([cr, cr[:1]])
+            scoord = _item("INFERRED FROM", "SCOORD", ("121112", "DCM",
+                                                       "Source of Measurement"),
+                           GraphicType="POLYLINE",  # closed: SCOORD's polygon
+                           GraphicData=[float(v) for v in cr.reshape(-1)])
+            img = _item("SELECTED FROM", "IMAGE")
+            ref = pydicom.Dataset()
+            ref.ReferencedSOPClassUID, ref.ReferencedSOPInstanceUID = pano_ref
+            img.ReferencedSOPSequence = [ref]
+            scoord.ContentSequence = [img]
+            num.ContentSequence = [scoord]
+        content.append(num)
+        g.ContentSequence = content
+        groups.append(g)
+    return groups
+
+
+def _measurement_groups(ms, frame_numbers: dict[int, int], us_ref, ident: StudyIdentity):
 
     pydicom = _pydicom()
     groups, left_out = [], []
@@ -648,22 +730,7 @@ def _measurement_groups(ms, frame_numbers: dict[int, int], us_ref, ident: StudyI
                   UID=f"2.25.{int(m.id, 16)}" if _is_hex32(m.id) else _uid("measurement",
                                                                              m.id)),
         ]
-        if is_automatic(m.operator):
-            content += [
-                _item("HAS OBS CONTEXT", "CODE", ("121005", "DCM", "Observer Type"),
-                      ConceptCodeSequence=[_code("121007", "DCM", "Device")]),
-                _item("HAS OBS CONTEXT", "UIDREF", ("121012", "DCM", "Device Observer UID"),
-                      UID=_uid("device", m.operator)),
-                _item("HAS OBS CONTEXT", "TEXT", ("121013", "DCM", "Device Observer Name"),
-                      TextValue=m.operator[:64]),
-            ]
-        else:
-            content += [
-                _item("HAS OBS CONTEXT", "CODE", ("121005", "DCM", "Observer Type"),
-                      ConceptCodeSequence=[_code("121006", "DCM", "Person")]),
-                _item("HAS OBS CONTEXT", "PNAME", ("121008", "DCM", "Person Observer Name"),
-                      PersonName=_pn(m.operator)),
-            ]
+        content += _observer(m.operator)
         content.append(_item("HAS CONCEPT MOD", "CODE", ("363698007", "SCT", "Finding Site"),
                              ConceptCodeSequence=[_code(code, LOCAL_SCHEME, meaning)]))
         num = _item("CONTAINS", "NUM", ("410668003", "SCT", "Length"))
@@ -700,19 +767,22 @@ def _is_hex32(s: str) -> bool:
 
 
 def _sr_dataset(ms, ident: StudyIdentity, us_ds, frame_numbers: dict[int, int],
-                now: _dt.datetime):
+                now: _dt.datetime, outlines=(), pano_ds=None, grid=None):
     pydicom = _pydicom()
     us_ref = (us_ds.SOPClassUID, us_ds.SOPInstanceUID)
     groups, left_out = _measurement_groups(ms, frame_numbers, us_ref, ident)
+    pano_ref = None if pano_ds is None else (pano_ds.SOPClassUID, pano_ds.SOPInstanceUID)
+    groups += _outline_groups(outlines, pano_ref, grid)
     if not groups:
         return None, left_out
-    digest = hashlib.sha256(json.dumps([m.to_dict() for m in ms], sort_keys=True)
-                            .encode()).hexdigest()
+    digest = hashlib.sha256(json.dumps([m.to_dict() for m in ms] +
+                                       [[o.id, o.area_cm2, o.modified_at] for o in outlines],
+                                       sort_keys=True).encode()).hexdigest()
     ds = _base_dataset(ident, sop_class=COMPREHENSIVE_SR,
                        sop_uid=_uid("sr", ident.uid_seed, digest, us_ds.SOPInstanceUID),
                        series_uid=_uid("series", ident.uid_seed, "measurements"),
                        modality="SR", series_number=3,
-                       series_description="Thickness measurements", now=now)
+                       series_description="Thickness and CSA measurements", now=now)
     ds.ReferencedPerformedProcedureStepSequence = []
     ds.InstanceNumber = 1
     ds.ContentDate, ds.ContentTime = _da_tm(now)
@@ -727,6 +797,13 @@ def _sr_dataset(ms, ident: StudyIdentity, us_ds, frame_numbers: dict[int, int],
     sop.ReferencedSOPClassUID, sop.ReferencedSOPInstanceUID = us_ref
     series.ReferencedSOPSequence = [sop]
     ev.ReferencedSeriesSequence = [series]
+    if pano_ref is not None and outlines:  # the outlines are drawn on the panorama
+        pseries = pydicom.Dataset()
+        pseries.SeriesInstanceUID = pano_ds.SeriesInstanceUID
+        psop = pydicom.Dataset()
+        psop.ReferencedSOPClassUID, psop.ReferencedSOPInstanceUID = pano_ref
+        pseries.ReferencedSOPSequence = [psop]
+        ev.ReferencedSeriesSequence = [series, pseries]
     ds.CurrentRequestedProcedureEvidenceSequence = [ev]
     # the document's root: TID 1500
     ds.ValueType = "CONTAINER"
@@ -758,6 +835,12 @@ def _sr_dataset(ms, ident: StudyIdentity, us_ds, frame_numbers: dict[int, int],
     r.ReferencedSOPClassUID, r.ReferencedSOPInstanceUID = us_ref
     lib_img.ReferencedSOPSequence = [r]
     lib_group.ContentSequence = [lib_img]
+    if pano_ref is not None and outlines:
+        pano_img = _item("CONTAINS", "IMAGE")
+        rp = pydicom.Dataset()
+        rp.ReferencedSOPClassUID, rp.ReferencedSOPInstanceUID = pano_ref
+        pano_img.ReferencedSOPSequence = [rp]
+        lib_group.ContentSequence = [lib_img, pano_img]
     library.ContentSequence = [lib_group]
     measurements = _item("CONTAINS", "CONTAINER", ("126010", "DCM", "Imaging Measurements"),
                          ContinuityOfContent="SEPARATE")
@@ -1097,7 +1180,7 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
         ``folder`` is not a session folder.
     """
     from sarco_gui.store.catalog import open_session  # noqa: PLC0415
-    from sarco_gui.store.measurements import read_measurements  # noqa: PLC0415
+    from sarco_gui.store.measurements import read_measurements, read_outlines  # noqa: PLC0415
     from sarco_gui.store.session import is_recording  # noqa: PLC0415
 
     folder, out = Path(folder), Path(out)
@@ -1129,8 +1212,12 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
     datasets = [("ultrasound", us, int(stack.shape[0]))]
     if pano is not None:
         datasets.append(("panorama", _panorama_dataset(ident, pano[0], pano[1], now), None))
-    if ms:
-        sr, left_out = _sr_dataset(ms, ident, us, frame_numbers, now)
+    outlines, more = read_outlines(folder)
+    notes += [f"outlines: {p}" for p in more if f"measurements: {p}" not in notes]
+    pano_ds = next((d for k, d, _n in datasets if k == "panorama"), None)
+    grid = _panorama_grid(folder) if pano_ds is not None and outlines else None
+    if ms or outlines:
+        sr, left_out = _sr_dataset(ms, ident, us, frame_numbers, now, outlines, pano_ds, grid)
         if left_out:
             notes.append(f"{len(left_out)} measurements are on frames not exported (damaged "
                          "or missing) and were left out")

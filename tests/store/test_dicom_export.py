@@ -9,6 +9,7 @@ import datetime as dt
 import json
 import os
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -465,3 +466,55 @@ def test_the_patient_id_is_the_catalogs_hospital_id_and_deidentification_removes
     res = export_session(s, tmp_path / "deid", deidentify_files=True)
     for f in res.files:
         assert b"H-0099812" not in f.path.read_bytes()
+
+
+def test_the_sr_holds_each_csa_outline_with_its_area_and_polygon_on_the_panorama(tmp_path):
+    from sarco_gui.store.measurements import MeasurementBook
+    from sarco_gui.store.panorama_file import load_panorama, make_panorama
+
+    s = session_with_results(tmp_path / "s", n_frames=8, panorama=False)
+    make_panorama(s, outlines=False)
+    grid = load_panorama(s).panorama.grid
+    x0, y0 = grid.origin_mm
+    poly = [[x0 + 2, y0 - 2], [x0 + 12, y0 - 2], [x0 + 12, y0 - 7], [x0 + 2, y0 - 7]]
+    o = MeasurementBook(s, CLINICIAN).add_outline("rectus femoris", poly)
+    res = export_session(s, tmp_path / "out")
+    files = {f.kind: f.path for f in res.files}
+    ds, pano = read_strict(files["measurements"]), read_strict(files["panorama"])
+    (container,) = [i for i in ds.ContentSequence if _name(i) == "Imaging Measurements"]
+    areas = [g for g in container.ContentSequence
+             if any(_name(i) == "Area" for i in _walk(g.ContentSequence))]
+    assert len(areas) == 1
+    items = list(_walk(areas[0].ContentSequence))
+    (num,) = [i for i in items if i.ValueType == "NUM"]
+    assert float(num.MeasuredValueSequence[0].NumericValue) == pytest.approx(o.area_cm2)
+    assert o.area_cm2 == pytest.approx(0.5)
+    assert num.MeasuredValueSequence[0].MeasurementUnitsCodeSequence[0].CodeValue == "cm2"
+    (scoord,) = [i for i in items if i.ValueType == "SCOORD"]
+    pts = np.asarray(scoord.GraphicData, dtype=float).reshape(-1, 2)
+    np.testing.assert_allclose(pts[:-1], grid.to_pixels(poly) + 0.5, atol=1e-3)  # corner 0
+    assert scoord.GraphicType == "POLYLINE" and np.allclose(pts[0], pts[-1])  # closed
+    (img,) = [i for i in items if i.ValueType == "IMAGE"]
+    assert img.ReferencedSOPSequence[0].ReferencedSOPInstanceUID == pano.SOPInstanceUID
+    errors, _warnings = dciodvfy(files["measurements"])
+    assert errors == []
+
+
+def test_with_report_encapsulates_the_sessions_own_pdf_report(tmp_path, capsys):
+    from sarco_gui.cli import main
+    from tests.store.report_tools import measured_session
+
+    s = measured_session(tmp_path / "20261220-100000_PX-7731_abc123")
+    out = tmp_path / "out"
+    assert main(["export", "dicom", str(s), "--out", str(out), "--with-report",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    (rep,) = [f for f in doc["files"] if f["kind"] == "report"]
+    ds = read_strict(out / Path(rep["file"]).name)
+    assert bytes(ds.EncapsulatedDocument).startswith(b"%PDF-")
+    assert ds.MIMETypeOfEncapsulatedDocument == "application/pdf"
+    errors, _ = dciodvfy(out / Path(rep["file"]).name)
+    assert errors == []
+    assert main(["export", "dicom", str(s), "--out", str(tmp_path / "o2"), "--with-report",
+                 "--deidentify"]) == 2
+    assert not (tmp_path / "o2").exists()
