@@ -5,6 +5,8 @@
 #   bash installer/setup.sh test  [ARGS...]  install everything, then run the whole test suite (pytest ARGS...,
 #                                            on every core: SARCO_TEST_WORKERS=N to choose)
 #   bash installer/setup.sh install          install everything and stop
+#   bash installer/setup.sh build            install everything and the build extra (PyInstaller), and stop:
+#                                            what installer/build.sh runs before it freezes the bundle
 #   bash installer/setup.sh hardware         as root (sudo): udev rules for the RealSense camera and the
 #                                            USB-serial adapters, the user into dialout and plugdev,
 #                                            ModemManager told to leave the serial ports alone
@@ -24,8 +26,8 @@ die() { echo "setup: error: $*" >&2; exit 1; }
 say() { echo "setup: $*" >&2; }
 
 case "$mode" in
-  app|test|install|hardware) ;;
-  *) echo "usage: bash installer/setup.sh app|test|install|hardware [ARGS...]" >&2; exit 2 ;;
+  app|test|install|build|hardware) ;;
+  *) echo "usage: bash installer/setup.sh app|test|install|build|hardware [ARGS...]" >&2; exit 2 ;;
 esac
 
 # --- Host set-up for the real scanner (hardware) ------------------------------------------------
@@ -98,16 +100,19 @@ EOF
 # --- System packages --------------------------------------------------------------------------
 # Runtime: libusb for pyrealsense2 and open3d; GL/EGL, fontconfig, dbus, xkbcommon and the xcb set
 # for Qt's xcb platform plugin. Test: Xvfb and Mesa for the OpenGL views (shellcheck comes
-# from PyPI, with the test extras).
+# from PyPI, with the test extras). Build: binutils (PyInstaller reads the libraries' headers
+# with objdump and strips nothing without it).
 runtime_pkgs=(libusb-1.0-0 libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-randr0
   libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libx11-xcb1)
 test_pkgs=(xvfb xauth libgl1-mesa-dri)
+build_pkgs=(binutils)
 if ! "$PY" -c "import ensurepip, venv" >/dev/null 2>&1; then
   runtime_pkgs+=(python3-venv)
 fi
 want=("${runtime_pkgs[@]}")
 [ "$mode" = test ] && want+=("${test_pkgs[@]}")
+[ "$mode" = build ] && want+=("${build_pkgs[@]}")
 
 if command -v dpkg-query >/dev/null 2>&1; then
   missing=()
@@ -134,9 +139,20 @@ if [ ! -x "$VENV/bin/python" ]; then
   say "creating virtual environment $VENV"
   "$PY" -m venv "$VENV" || die "could not create $VENV (on Debian: apt-get install -y python3-venv)"
 fi
+# The stamp holds pyproject.toml's digest and the extras installed with it ("DIGEST test,bench");
+# the build extra is added only by the build mode, and stays while pyproject.toml is unchanged.
 stamp="$VENV/.sarco-installed"
 digest=$(sha256sum < pyproject.toml | cut -d' ' -f1)
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
+extras="test,bench"
+[ "$mode" = build ] && extras="test,bench,build"
+had_digest='' had_extras=''
+if [ -f "$stamp" ]; then read -r had_digest had_extras < "$stamp" || true; fi
+if [ "$had_digest" = "$digest" ]; then  # what is installed stays installed: keep it counted
+  for e in ${had_extras//,/ }; do
+    case ",$extras," in *",$e,"*) ;; *) extras="$extras,$e" ;; esac
+  done
+fi
+if [ "$had_digest" != "$digest" ] || [ "$had_extras" != "$extras" ]; then
   say "installing sarco_gui and its dependencies into $VENV (first time: about half a minute)"
   # uv (from PyPI) installs the same packages from the same index in about a tenth of pip's time
   # (measured: 6-10 s against 37 s); pip does it where uv cannot be had or fails, or where
@@ -146,7 +162,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
   installed=
   if [ "${SARCO_INSTALLER:-uv}" = uv ] && quiet_pip install -q uv; then
     if UV_PYTHON_DOWNLOADS=never "$VENV/bin/python" -m uv pip install -q \
-        --python "$VENV/bin/python" -e ".[test,bench]"; then
+        --python "$VENV/bin/python" -e ".[$extras]"; then
       installed=uv
     else
       say "uv could not install; trying pip"
@@ -154,14 +170,16 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
   fi
   if [ -z "$installed" ]; then
     quiet_pip install -q --upgrade pip
-    quiet_pip install -q -e ".[test,bench]" || die "pip install failed (see above)"
+    quiet_pip install -q -e ".[$extras]" || die "pip install failed (see above)"
   fi
-  echo "$digest" > "$stamp"
+  echo "$digest $extras" > "$stamp"
 fi
 
 case "$mode" in
   install)
     say "installed: $VENV/bin/sarco-gui and $VENV/bin/sarco" ;;
+  build)
+    say "installed, with PyInstaller: $VENV/bin/pyinstaller" ;;
   app)
     if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ -z "${QT_QPA_PLATFORM:-}" ]; then
       die "no display: run this from a desktop session, or under Xvfb: xvfb-run -a bash installer/setup.sh app"

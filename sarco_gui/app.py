@@ -36,6 +36,7 @@ class GuiOptions:
     subject: str | None = None  # pre-filled pseudonym and operator (demos, unattended runs)
     operator: str | None = None
     phantom: str | None = None  # the simulated subject (None: the configured one)
+    self_test: bool = False  # check the installation on the twins and exit (gui/selftest.py)
 
 
 def resolve_sessions_dir(options: GuiOptions, saved: Path | None) -> Path:
@@ -73,6 +74,11 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
                    help="simulated time: real time × N (default 1), or max")
     p.add_argument("--phantom", default=None, metavar="NAME",
                    help="simulated phantom: bean-curd (default), piggy-bank or thigh")
+    p.add_argument("--self-test", action="store_true",
+                   help="check this installation and exit: every simulated device opened "
+                   "through its transport, a short scan without a display, its session read "
+                   "back; prints one line, exit status 0 if it passed (other options and the "
+                   "saved settings are not used)")
     a = p.parse_args(argv)
     from sarco_gui.devices.sim.clock import parse_speed  # noqa: PLC0415
     from sarco_gui.devices.sim.phantoms import MODELS  # noqa: PLC0415
@@ -87,4 +93,4 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
                       screenshot=a.screenshot, autostart=a.autostart,
                       quit_when_done=a.quit_when_done, speed=speed, settings=a.settings,
                       review=a.review, subject=a.subject, operator=a.operator,
-                      phantom=a.phantom)
+                      phantom=a.phantom, self_test=a.self_test)

@@ -68,6 +68,12 @@ def main(argv: list[str] | None = None) -> int:
     log_uncaught_exceptions()
     logging.getLogger("sarco_gui").info("sarco-gui started: %s", " ".join(
         sys.argv[1:] if argv is None else argv) or "(no options)")
+    if opts.self_test:  # before any window: it makes its own application (offscreen)
+        from sarco_gui.gui.selftest import run_self_test  # noqa: PLC0415
+
+        rc, verdict = run_self_test()
+        print(verdict, flush=True)
+        return rc
     if QApplication.instance() is None:  # several 3D views need shared GL contexts
         QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts)
     app = QApplication.instance() or QApplication(sys.argv[:1])

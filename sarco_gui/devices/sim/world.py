@@ -28,7 +28,6 @@ from sarco_gui.devices.sim.ft300_firmware import FT300Firmware
 from sarco_gui.devices.sim.memory import MemoryLink
 from sarco_gui.devices.sim.motion_firmware import MotionFirmware
 from sarco_gui.devices.sim.phantoms import Model, get_model
-from sarco_gui.devices.sim.pty import PtyServer
 from sarco_gui.devices.sim.truth import SimTruth, draw_truth
 from sarco_gui.devices.sim.ultrasound import ProbeSpec, SimulatedUltrasound
 from sarco_gui.errors import ConfigError
@@ -110,6 +109,10 @@ class SimWorld:
         self.motion = MotionFirmware(self.clock, seed=seed)
         self.force = self._force_twin(force_sensor, force_mount, seed + 1)
         if link == "pty":  # a USB-serial adapter's latency and stalls on each line
+            # imported here: pseudo-terminals are POSIX's (termios), and the in-memory link
+            # must work where there are none (Windows: installer/WINDOWS.md)
+            from sarco_gui.devices.sim.pty import PtyServer  # noqa: PLC0415
+
             self.links = {"motion": PtyServer(self.motion, self.clock, self.sim.serial, seed),
                           "force": PtyServer(self.force, self.clock, self.sim.serial, seed + 1)}
         else:
@@ -220,7 +223,7 @@ class SimWorld:
             self.motion.unplugged = self.force.unplugged = True
         elif fault == "motion-line-lost":  # the controller's USB adapter alone pulled out
             link = self.links["motion"]
-            if isinstance(link, PtyServer):
+            if self.link == "pty":
                 link.vanish()  # the host's port raises, as a vanished /dev/ttyUSBn
             else:
                 self.motion.unplugged = True  # the memory link has no port to lose
