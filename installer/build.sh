@@ -56,6 +56,12 @@ fi
 for exe in sarco-gui sarco; do
   [ -x "$BUNDLE/$exe" ] || die "PyInstaller made no $BUNDLE/$exe (log: $log)"
 done
+# beside the executables: the host set-up for the real scanner (udev rules, groups; run as
+# `sudo bash installer/setup.sh hardware` in the bundle) and the engineer's page
+mkdir -p "$BUNDLE/installer/udev"
+cp installer/setup.sh "$BUNDLE/installer/"
+cp installer/udev/99-sarco.rules "$BUNDLE/installer/udev/"
+cp docs/installer.md "$BUNDLE/README.md"
 t2=$(now)
 size=$(du -sm "$BUNDLE" | cut -f1)
 files=$(find "$BUNDLE" -type f | wc -l)

@@ -88,6 +88,9 @@ if [ "$mode" = hardware ]; then
   hardware
   exit 0
 fi
+# the frozen bundle carries this script for its hardware mode alone (installer/build.sh)
+[ -f pyproject.toml ] || die "no pyproject.toml in $here: this is the installed bundle's copy, \
+where only 'hardware' works; the other modes install from a clone of the repository"
 
 # --- Python -----------------------------------------------------------------------------------
 PY=${PYTHON:-python3}

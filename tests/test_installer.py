@@ -4,6 +4,7 @@ first, the entry script starts the CLI or the window by its name, the spec is Py
 bundles the package data pyproject.toml declares, and nothing the app imports needs the
 pseudo-terminals that Windows has not."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -70,3 +71,11 @@ def test_nothing_imported_needs_the_pseudo_terminals():
                        cwd=REPO, env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin",
                                       "QT_QPA_PLATFORM": "offscreen"})
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
+
+
+def test_the_windows_installer_has_the_package_version():
+    from sarco_gui import __version__
+
+    iss = (REPO / "installer" / "windows" / "sarco-gui.iss").read_text()
+    assert re.search(r'^#define AppVersion "([^"]+)"$', iss, re.M).group(1) == __version__
+    assert (REPO / "installer" / "windows" / "sarco_gui.ico").is_file()
