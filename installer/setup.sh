@@ -13,8 +13,9 @@
 #
 # "Everything" is: the Debian/Ubuntu system libraries that Qt, open3d and pyrealsense2 load at run
 # time (apt-get, as root or through sudo), a virtual environment in .venv (override with SARCO_VENV),
-# and this package with its test and benchmark extras. Re-running is cheap: system packages that are
-# present are not reinstalled and pip is skipped while pyproject.toml is unchanged.
+# and this package with its test and benchmark extras (and the build extra, PyInstaller, in the build
+# mode). Re-running is cheap: system packages that are present are not reinstalled and pip is
+# skipped while pyproject.toml and the extras wanted are unchanged.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -103,8 +104,8 @@ EOF
 # --- System packages --------------------------------------------------------------------------
 # Runtime: libusb for pyrealsense2 and open3d; GL/EGL, fontconfig, dbus, xkbcommon and the xcb set
 # for Qt's xcb platform plugin. Test: Xvfb and Mesa for the OpenGL views (shellcheck comes
-# from PyPI, with the test extras). Build: binutils (PyInstaller reads the libraries' headers
-# with objdump and strips nothing without it).
+# from PyPI, with the test extras). Build: binutils (PyInstaller asks objdump which of the
+# files it collects are shared libraries).
 runtime_pkgs=(libusb-1.0-0 libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-randr0
   libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libx11-xcb1)
@@ -156,7 +157,11 @@ if [ "$had_digest" = "$digest" ]; then  # what is installed stays installed: kee
   done
 fi
 if [ "$had_digest" != "$digest" ] || [ "$had_extras" != "$extras" ]; then
-  say "installing sarco_gui and its dependencies into $VENV (first time: about half a minute)"
+  if [ "$had_digest" = "$digest" ]; then
+    say "installing the extras $extras into $VENV (pyproject.toml unchanged: a few seconds)"
+  else
+    say "installing sarco_gui and its dependencies into $VENV (first time: about half a minute)"
+  fi
   # uv (from PyPI) installs the same packages from the same index in about a tenth of pip's time
   # (measured: 6-10 s against 37 s); pip does it where uv cannot be had or fails, or where
   # SARCO_INSTALLER=pip asks for it (uv does not read pip.conf: a site index configured there
