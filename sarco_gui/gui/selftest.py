@@ -20,9 +20,11 @@ checkout (``tests/test_selftest.py``). In order:
    (θ −5 … 0°, about 45 frames) in simulated time as fast as the host keeps up; the twins on
    their pseudo-terminals at the faithful defaults (1 ms physics, 1280 × 720 depth, 10 fps
    B-mode). The tests' fast twin was not taken: its time comes from the in-memory link, which
-   skips pyserial and the tty altogether, and on the pty link its other settings saved
-   nothing (a short scan measured 8.5 s against 8.2 s). The window's thickness-profile
-   analysis process and the session writer run as in a scan; it must end *done*.
+   skips pyserial and the tty altogether, and on the pty link its other settings saved less
+   than the spread between runs (measured on a shared 2-core machine, short scans in one
+   process: 8.5 s with all of them against 8.2 s with the defaults; the smaller depth mode
+   alone 8.7 – 12.3 s against 11.1 – 12.1 s). The window's thickness-profile analysis
+   process and the session writer run as in a scan; it must end *done*.
 5. **Session**: the folder read back with the session reader
    (:func:`sarco_gui.store.catalog.open_session`): no problems, the frames, the telemetry, the
    captured clouds (PLY), the fit, and the twin's own calibration
@@ -121,24 +123,27 @@ def _run(cfg, work: Path, timeout_s: float, passed: list[str]) -> None:
     n = _devices(cfg)
     passed.append(f"devices {n}/{n}" + ("" if HAS_PTY else " (in-memory link: no pty here)"))
     collector = GuiThreadCollector()  # as the application runs: Qt objects die in this thread
-    win = _window(cfg, work)
     try:
-        passed.append("window drawn")
-        folder = _scan(app, win, timeout_s)
-        passed.append("scan done")
-        session = _read_back(folder)
-        passed.append(f"{session.n_frames} frames")
-        passed.append("session read back")
-        passed.append(f"auto thickness {_measure(session):.1f} mm")
+        win = _window(cfg, work)
+        try:
+            passed.append("window drawn")
+            folder = _scan(app, win, timeout_s)
+            passed.append("scan done")
+            session = _read_back(folder)
+            passed.append(f"{session.n_frames} frames")
+            passed.append("session read back")
+            passed.append(f"auto thickness {_measure(session):.1f} mm")
+        finally:
+            win.close()  # aborts a scan still running, stops the analysis process
+            app.processEvents()
+            if win.launcher is not None and win.launcher.running():
+                win.launcher.wait(30)
+            # the window (its OpenGL view too) goes now, while the application runs: left to
+            # the interpreter's exit, destroying it crashed the process under xcb after the
+            # verdict
+            win.deleteLater()
+            QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
     finally:
-        win.close()  # aborts a scan still running, stops the analysis process
-        app.processEvents()
-        if win.launcher is not None and win.launcher.running():
-            win.launcher.wait(30)
-        # the window (its OpenGL view too) goes now, while the application runs: left to the
-        # interpreter's exit, destroying it crashed the process under xcb after the verdict
-        win.deleteLater()
-        QCoreApplication.sendPostedEvents(None, QEvent.Type.DeferredDelete)
         collector.stop()
 
 
