@@ -5,14 +5,17 @@
 #   bash installer/setup.sh test  [ARGS...]  install everything, then run the whole test suite (pytest ARGS...,
 #                                            on every core: SARCO_TEST_WORKERS=N to choose)
 #   bash installer/setup.sh install          install everything and stop
+#   bash installer/setup.sh build            install everything and the build extra (PyInstaller), and stop:
+#                                            what installer/build.sh runs before it freezes the bundle
 #   bash installer/setup.sh hardware         as root (sudo): udev rules for the RealSense camera and the
 #                                            USB-serial adapters, the user into dialout and plugdev,
 #                                            ModemManager told to leave the serial ports alone
 #
 # "Everything" is: the Debian/Ubuntu system libraries that Qt, open3d and pyrealsense2 load at run
 # time (apt-get, as root or through sudo), a virtual environment in .venv (override with SARCO_VENV),
-# and this package with its test and benchmark extras. Re-running is cheap: system packages that are
-# present are not reinstalled and pip is skipped while pyproject.toml is unchanged.
+# and this package with its test and benchmark extras (and the build extra, PyInstaller, in the build
+# mode). Re-running is cheap: system packages that are present are not reinstalled and pip is
+# skipped while pyproject.toml and the extras wanted are unchanged.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -24,8 +27,8 @@ die() { echo "setup: error: $*" >&2; exit 1; }
 say() { echo "setup: $*" >&2; }
 
 case "$mode" in
-  app|test|install|hardware) ;;
-  *) echo "usage: bash installer/setup.sh app|test|install|hardware [ARGS...]" >&2; exit 2 ;;
+  app|test|install|build|hardware) ;;
+  *) echo "usage: bash installer/setup.sh app|test|install|build|hardware [ARGS...]" >&2; exit 2 ;;
 esac
 
 # --- Host set-up for the real scanner (hardware) ------------------------------------------------
@@ -86,6 +89,9 @@ if [ "$mode" = hardware ]; then
   hardware
   exit 0
 fi
+# the frozen bundle carries this script for its hardware mode alone (installer/build.sh)
+[ -f pyproject.toml ] || die "no pyproject.toml in $here: this is the installed bundle's copy, \
+where only 'hardware' works; the other modes install from a clone of the repository"
 
 # --- Python -----------------------------------------------------------------------------------
 PY=${PYTHON:-python3}
@@ -101,16 +107,19 @@ EOF
 # from PyPI, with the test extras); Orthanc (a real PACS for the DICOM send tests), dicom3tools
 # (dciodvfy, dcentvfy: the DICOM validator the export tests run), openssl (the TLS tests'
 # certificates) and poppler-utils (pdftoppm, pdftotext: the PDF report's tests render it and
-# read it back).
+# read it back). Build: binutils (PyInstaller asks objdump which of the files it collects
+# are shared libraries).
 runtime_pkgs=(libusb-1.0-0 libgl1 libegl1 libglib2.0-0 libfontconfig1 libdbus-1-3 libxkbcommon0
   libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 libxcb-randr0
   libxcb-render-util0 libxcb-shape0 libxcb-shm0 libxcb-sync1 libxcb-xfixes0 libxcb-xkb1 libx11-xcb1)
 test_pkgs=(xvfb xauth libgl1-mesa-dri orthanc dicom3tools openssl poppler-utils)
+build_pkgs=(binutils)
 if ! "$PY" -c "import ensurepip, venv" >/dev/null 2>&1; then
   runtime_pkgs+=(python3-venv)
 fi
 want=("${runtime_pkgs[@]}")
 [ "$mode" = test ] && want+=("${test_pkgs[@]}")
+[ "$mode" = build ] && want+=("${build_pkgs[@]}")
 
 if command -v dpkg-query >/dev/null 2>&1; then
   missing=()
@@ -137,10 +146,25 @@ if [ ! -x "$VENV/bin/python" ]; then
   say "creating virtual environment $VENV"
   "$PY" -m venv "$VENV" || die "could not create $VENV (on Debian: apt-get install -y python3-venv)"
 fi
+# The stamp holds pyproject.toml's digest and the extras installed with it ("DIGEST test,bench");
+# the build extra is added only by the build mode, and stays while pyproject.toml is unchanged.
 stamp="$VENV/.sarco-installed"
 digest=$(sha256sum < pyproject.toml | cut -d' ' -f1)
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
-  say "installing sarco_gui and its dependencies into $VENV (first time: about half a minute)"
+extras="test,bench"
+[ "$mode" = build ] && extras="test,bench,build"
+had_digest='' had_extras=''
+if [ -f "$stamp" ]; then read -r had_digest had_extras < "$stamp" || true; fi
+if [ "$had_digest" = "$digest" ]; then  # what is installed stays installed: keep it counted
+  for e in ${had_extras//,/ }; do
+    case ",$extras," in *",$e,"*) ;; *) extras="$extras,$e" ;; esac
+  done
+fi
+if [ "$had_digest" != "$digest" ] || [ "$had_extras" != "$extras" ]; then
+  if [ "$had_digest" = "$digest" ]; then
+    say "installing the extras $extras into $VENV (pyproject.toml unchanged: a few seconds)"
+  else
+    say "installing sarco_gui and its dependencies into $VENV (first time: about half a minute)"
+  fi
   # uv (from PyPI) installs the same packages from the same index in about a tenth of pip's time
   # (measured: 6-10 s against 37 s); pip does it where uv cannot be had or fails, or where
   # SARCO_INSTALLER=pip asks for it (uv does not read pip.conf: a site index configured there
@@ -149,7 +173,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
   installed=
   if [ "${SARCO_INSTALLER:-uv}" = uv ] && quiet_pip install -q uv; then
     if UV_PYTHON_DOWNLOADS=never "$VENV/bin/python" -m uv pip install -q \
-        --python "$VENV/bin/python" -e ".[test,bench]"; then
+        --python "$VENV/bin/python" -e ".[$extras]"; then
       installed=uv
     else
       say "uv could not install; trying pip"
@@ -157,14 +181,16 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$digest" ]; then
   fi
   if [ -z "$installed" ]; then
     quiet_pip install -q --upgrade pip
-    quiet_pip install -q -e ".[test,bench]" || die "pip install failed (see above)"
+    quiet_pip install -q -e ".[$extras]" || die "pip install failed (see above)"
   fi
-  echo "$digest" > "$stamp"
+  echo "$digest $extras" > "$stamp"
 fi
 
 case "$mode" in
   install)
     say "installed: $VENV/bin/sarco-gui and $VENV/bin/sarco" ;;
+  build)
+    say "installed, with PyInstaller: $VENV/bin/pyinstaller" ;;
   app)
     if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ -z "${QT_QPA_PLATFORM:-}" ]; then
       die "no display: run this from a desktop session, or under Xvfb: xvfb-run -a bash installer/setup.sh app"
