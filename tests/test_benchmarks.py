@@ -23,7 +23,9 @@ def _bench(script: str, *args: str, timeout: float) -> str:
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), "--quick",
                         "--check-accuracy", *args], capture_output=True, text=True,
                        timeout=timeout, cwd=ROOT)
-    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
+    if r.returncode != 0:  # the whole output: pytest would cut a long assertion message
+        pytest.fail(f"{script} --quick exit {r.returncode}\n--- stdout\n{r.stdout[-3000:]}"
+                    f"\n--- stderr\n{r.stderr[-3000:]}", pytrace=False)
     return r.stdout
 
 
