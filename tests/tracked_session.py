@@ -15,19 +15,16 @@ whether those programs would find the same transforms and pixels.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import math
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from sarco_gui import records as R
 from sarco_gui.core.calibration import Rigid, rotation_about
 from sarco_gui.store.session import SessionWriter
+from tests.tmpfs import tmpfs  # noqa: F401  (the tests import it from here)
 
 SPACING = (0.2, 0.25)  # axial, lateral mm per pixel
 FINE = (0.1, 0.125)  # the spacing after a change (the scanner's depth setting)
@@ -83,23 +80,6 @@ def write_sweep(folder: Path, n: int = 10, *, calibration: dict | None = None,
     w(R.SessionClosed(t_end, "done", "scan complete"))
     w.close()
     return folder
-
-
-@contextlib.contextmanager
-def tmpfs(folder: Path, options: str):
-    """A tmpfs mounted on ``folder`` (created) with ``options`` ("size=8k", "ro"): a real full
-    or read-only file system. Root only, as these machines and CI run; skipped otherwise."""
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    folder.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield folder
-    finally:
-        subprocess.run(["umount", "-l", str(folder)], check=False)
 
 
 # --- the session's own files, read independently of the store ----------------------------

@@ -62,6 +62,7 @@ from sarco_gui import __version__
 from sarco_gui.core.calibration import NOMINAL_IMAGE_TO_PROBE, Rigid
 from sarco_gui.core.tracking import image_to_probe, probe_to_reference
 from sarco_gui.errors import SarcoError
+from sarco_gui.store.durable import fsync_dir
 
 __all__ = ["DicomExport", "DicomExportError", "ExportedFile", "MANIFEST", "PRIVATE_CREATOR",
            "PRIVATE_GROUP", "StudyIdentity", "deidentify", "export_session",
@@ -1152,17 +1153,6 @@ def _write_part(ds, path: Path) -> None:
         os.fsync(fh.fileno())
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def export_session(folder: str | Path, out: str | Path, *, deidentify_files: bool = False,
@@ -1265,7 +1255,7 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(mpart, out / MANIFEST)
-        _fsync_dir(out)
+        fsync_dir(out)
     except BaseException as exc:
         for p in parts + done:
             try:

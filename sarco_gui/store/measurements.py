@@ -38,6 +38,7 @@ from pathlib import Path
 
 from sarco_gui.errors import SessionFormatError
 from sarco_gui.store.csvfile import write_csv
+from sarco_gui.store.durable import fsync_dir
 
 __all__ = ["AUTO_PREFIX", "CSV_COLUMNS", "GUIDE_OFFSETS_MM", "LOG_NAME", "OUTLINE_CSV_COLUMNS",
            "REGIONS", "SITES", "SITE_GROUPS", "VERDICTS", "Corner", "Measurement",
@@ -882,7 +883,7 @@ class MeasurementBook:
         finally:
             os.close(fd)
         if new_file:
-            _fsync_dir(self.folder)
+            fsync_dir(self.folder)
         self._sync()  # replays our event (and any another book wrote just before it)
 
 
@@ -899,17 +900,6 @@ def _first_measurement(changes, side: int) -> Measurement | None:
     return None
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def _num(x: float) -> str:

@@ -52,6 +52,7 @@ from sarco_gui.store.catalog import (
     read_folder,
     sort_time,
 )
+from sarco_gui.store.durable import fsync_dir
 from sarco_gui.store.measurements import LOG_NAME, read_measurements
 from sarco_gui.store.session import is_recording
 
@@ -201,13 +202,6 @@ def root_of(folder: str | Path) -> Path:
     return parent.parent if parent.name == TRASH_DIR else parent
 
 
-def _fsync_dir(folder: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
 
 
 def _append_line(path: Path, obj: dict) -> None:
@@ -227,7 +221,7 @@ def _append_line(path: Path, obj: dict) -> None:
     finally:
         os.close(fd)
     if new:
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
 
 
 def _journal(root: Path, event: str, operator: str = "", **fields) -> dict:
@@ -992,8 +986,8 @@ class Registry:
             raise CatalogError(f"{self.root / JOURNAL_NAME}: cannot record the {event} "
                                f"({exc.strerror or exc}); {folder.name} left where it was") \
                 from None
-        _fsync_dir(folder.parent)
-        _fsync_dir(dest.parent)
+        fsync_dir(folder.parent)
+        fsync_dir(dest.parent)
         if row is not None:  # the row follows the folder (its place in the log too)
             old_rel, new_rel = self._rel(folder), self._rel(dest)
             with self._write():

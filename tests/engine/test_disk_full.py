@@ -20,6 +20,7 @@ from sarco_gui.store.summary import summarize
 from tests.engine.test_cli_scan import _short_config
 from tests.engine.test_steps import SHORT, config, in_sweep_after, when
 from tests.fakes import instant_devices
+from tests.tmpfs import tmpfs
 
 SARCO = str(Path(sys.executable).with_name("sarco"))
 
@@ -28,18 +29,8 @@ SARCO = str(Path(sys.executable).with_name("sarco"))
 def small_disk(tmp_path):
     """A 48 MiB tmpfs (root only: these machines and CI run as root): room for the 8 clouds
     (about 15 MiB) and the first frames; the tests fill the rest when they choose."""
-    d = tmp_path / "disk"
-    d.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=48m", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
+    with tmpfs(tmp_path / "disk", "size=48m") as d:
         yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], check=False)
 
 
 def fill(disk: Path) -> int:

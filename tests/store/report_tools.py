@@ -15,6 +15,7 @@ from sarco_gui.store.auto_measure import PROFILE_COLUMNS, PROFILE_NAME
 from sarco_gui.store.csvfile import write_csv
 from sarco_gui.store.measurements import MeasurementBook
 from tests import layered
+from tests.tmpfs import tmpfs
 
 SUBJECT = "PX-7731"
 OPERATOR = "Tech Olsen"
@@ -93,18 +94,8 @@ def ink(png: Path) -> float:
 def small_disk(tmp_path):
     """A 2 MiB tmpfs (root only: these machines and CI run as root) for a real ENOSPC: a
     generator for a fixture (``yield from small_disk(tmp_path)``), unmounted after."""
-    d = tmp_path / "disk"
-    d.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
+    with tmpfs(tmp_path / "disk", "size=2m") as d:
         yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], check=False)
 
 
 def fill(disk, leave: int, name: str = "filler.bin") -> None:

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import datetime as dt
 import json
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +40,7 @@ from tests.store.dicom_helpers import (
     session_with_results,
     unexpected,
 )
+from tests.tmpfs import tmpfs
 
 pydicom = pytest.importorskip("pydicom")
 
@@ -391,18 +390,8 @@ def test_a_damaged_panorama_json_is_named(session, tmp_path, content, message):
 @pytest.fixture
 def small_disk(tmp_path):
     """A 256 KiB tmpfs (root only: these machines and CI run as root)."""
-    d = tmp_path / "disk"
-    d.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
+    with tmpfs(tmp_path / "disk", "size=256k") as d:
         yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], check=False)
 
 
 def test_a_full_disk_leaves_nothing_that_looks_exported(tmp_path, small_disk, capsys):
