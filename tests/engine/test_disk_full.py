@@ -16,6 +16,7 @@ from sarco_gui import records as R
 from sarco_gui.config import Config
 from sarco_gui.records import FaultKind, Outcome, State
 from sarco_gui.runner import run_scan
+from sarco_gui.store.session import RESERVE_NAME
 from sarco_gui.store.summary import summarize
 from tests.engine.test_cli_scan import _short_config
 from tests.engine.test_steps import SHORT, config, in_sweep_after, when
@@ -33,29 +34,46 @@ def small_disk(tmp_path):
         yield d
 
 
-def fill(disk: Path) -> int:
-    """Take every free byte of ``disk`` in one go (fallocate), so that nothing freed later — the
-    writer's reserve — is taken by this filler too; the bytes taken."""
-    st = os.statvfs(disk)
-    free = st.f_bavail * st.f_frsize
+def fill(disk: Path, session: Path) -> int:
+    """Take every free byte of ``disk`` (fallocate, in one go where it can), but nothing the
+    session writer gives back: the bytes taken.
+
+    While the scan writes beside it, the free space can shrink between the count and the
+    fallocate: count again and retry, then take what is left in blocks. Each try first checks
+    that the writer still holds its reserve (``.space-reserve``): once it is gone the writer's
+    own write has failed — the disk was full — and the room it freed is for the closing
+    session.json, which a filler that went on would take (the run then ends "interrupted")."""
+    reserve = session / RESERVE_NAME
+    taken = 0
     with open(disk / "filler.bin", "wb") as f:
-        try:
-            os.posix_fallocate(f.fileno(), 0, free)
-        except OSError:  # a little was taken meanwhile: what is left, in blocks
-            n, block = 0, b"\0" * (1 << 16)
-            while True:
-                try:
-                    n += os.write(f.fileno(), block)
-                except OSError:
-                    return n
-    return free
+        for _ in range(20):
+            if not reserve.exists():
+                return taken
+            st = os.statvfs(disk)
+            free = st.f_bavail * st.f_frsize
+            try:
+                os.posix_fallocate(f.fileno(), 0, taken + free)
+                return taken + free
+            except OSError:
+                continue
+        block = b"\0" * (1 << 16)
+        f.seek(0, os.SEEK_END)
+        while reserve.exists():
+            try:
+                k = os.write(f.fileno(), block)
+            except OSError:
+                break
+            taken += k
+            if k < len(block):
+                break
+    return taken
 
 
 def test_a_full_disk_mid_sweep_is_a_fault_that_names_the_write_and_retracts(small_disk):
     devs = instant_devices()
     recs = []
     folder = small_disk / "session"
-    filled = when(in_sweep_after(3.0), lambda r: fill(small_disk))
+    filled = when(in_sweep_after(3.0), lambda r: fill(small_disk, folder))
     eng = run_scan(devs, config(**SHORT), folder, subscribers=(recs.append, filled))
     state, reason = eng.outcome
     assert filled.done
@@ -91,7 +109,7 @@ def test_sarco_scan_on_a_disk_that_fills_up_exits_with_the_fault_status(small_di
         while p.poll() is None and time.monotonic() < deadline:
             f = folder / "frames.csv"
             if f.exists() and f.read_text().count("\n") > 10:
-                fill(small_disk)
+                fill(small_disk, folder)
                 filled.set()
                 return
             time.sleep(0.05)
