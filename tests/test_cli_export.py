@@ -157,3 +157,21 @@ def test_export_csv_writes_every_operators_measurements_and_audits_it(tmp_path, 
     assert main(["export", "csv", str(tmp_path / "none"), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("sarco: error:") for line in err)
+
+
+def test_export_csv_on_a_full_disk_is_one_line_and_leaves_no_file(tmp_path, capsys):
+    from sarco_gui.store.measurements import MeasurementBook
+    from tests.layered import SPACING, write_session
+    from tests.tmpfs import tmpfs
+
+    s = write_session(tmp_path / "s", n_frames=4)
+    book = MeasurementBook(s, "op A")
+    book.add_many([{"site": "custom", "frame_index": 1, "frame_file": "frames/frame_000001.png",
+                    "theta_deg": 0.0, "p1": (10.0, 4.0 + k % 50), "p2": (10.0, 90.0),
+                    "spacing_mm": SPACING} for k in range(400)])  # a CSV of ~80 kB
+    with tmpfs(tmp_path / "full", "size=16k") as full:
+        out = full / "m.csv"
+        assert main(["export", "csv", str(s), "--out", str(out)]) == 2
+        assert list(full.iterdir()) == []
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left" in err[0] and "m.csv" in err[0]
