@@ -31,18 +31,14 @@ from pyqtgraph import functions as fn
 from PySide6.QtCore import QPointF, Qt, QTimer
 from PySide6.QtGui import QBrush, QColor, QKeySequence, QShortcut, QTransform
 from PySide6.QtWidgets import (
-    QAbstractItemView,
     QApplication,
     QButtonGroup,
     QFormLayout,
     QGraphicsPathItem,
     QGroupBox,
     QHBoxLayout,
-    QHeaderView,
     QLabel,
     QLineEdit,
-    QListWidget,
-    QListWidgetItem,
     QProgressDialog,
     QPushButton,
     QTableWidget,
@@ -52,6 +48,7 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui.gui.drawing import fix_axes
+from sarco_gui.gui.widgets.measure import choice_list, record_table
 from sarco_gui.store.measurements import REGIONS, MeasurementBook, Outline
 from sarco_gui.view.csa import (
     FREEHAND,
@@ -268,14 +265,7 @@ class PanoramaPanel(QWidget):
             row.addWidget(b)
         self.tool_btns["select"].setChecked(True)
         self.tool_group.buttonClicked.connect(self._tool_clicked)
-        self.region_list = QListWidget()
-        self.region_list.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
-        for name in REGIONS:
-            item = QListWidgetItem(name)
-            item.setData(Qt.ItemDataRole.UserRole, name)
-            self.region_list.addItem(item)
-        self.region_list.setCurrentRow(0)
-        self.region_list.setFixedHeight(self.region_list.sizeHintForRow(0) * len(REGIONS) + 6)
+        self.region_list = choice_list(REGIONS)
         self.label_edit = QLineEdit("")
         self.label_edit.setPlaceholderText("name of a custom region")
         self.operator_label = QLabel("")
@@ -288,15 +278,7 @@ class PanoramaPanel(QWidget):
         return box
 
     def _outline_table(self) -> QTableWidget:
-        t = QTableWidget(0, 4)
-        t.setHorizontalHeaderLabels(["region", "cm²", "operator", "review"])
-        t.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
-        t.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
-        t.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
-        t.verticalHeader().setVisible(False)
-        hh = t.horizontalHeader()
-        hh.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
-        hh.setSectionResizeMode(0, QHeaderView.ResizeMode.Stretch)
+        t = record_table(["region", "cm²", "operator", "review"], stretch=0)
         t.itemSelectionChanged.connect(self._table_selected)
         self.table = t
         return t

@@ -1,30 +1,59 @@
 """The review's measuring tools: the ultrasound view box (the left button measures or picks the
-block's corner; the wheel zooms, the right or middle button drags the frame) and the table of a
-session's measurements."""
+block's corner; the wheel zooms, the right or middle button drags the frame), the table of a
+session's measurements (and of its outlines: :func:`record_table`) and the list a site or a
+region is picked from (:func:`choice_list`)."""
 
 from __future__ import annotations
 
 import pyqtgraph as pg
 from pyqtgraph import functions as fn
 from PySide6.QtCore import QPointF, Qt, Signal
-from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QHeaderView,
+    QListWidget,
+    QListWidgetItem,
+    QTableWidget,
+)
 
-__all__ = ["MeasureViewBox", "measurement_table"]
+__all__ = ["MeasureViewBox", "choice_list", "measurement_table", "record_table"]
 
 
-def measurement_table() -> QTableWidget:
-    """One row per measurement (frame, θ, site, mm, operator, review: an automatic line's
-    verdict), selected whole, read-only."""
-    table = QTableWidget(0, 6)
-    table.setHorizontalHeaderLabels(["frame", "θ [°]", "site", "mm", "operator", "review"])
+def record_table(headers, stretch: int) -> QTableWidget:
+    """A read-only table of records, one per row, selected whole; the columns fit their
+    contents but ``stretch``, which takes the rest of the width."""
+    table = QTableWidget(0, len(headers))
+    table.setHorizontalHeaderLabels(list(headers))
     table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
     table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
     table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
     table.verticalHeader().setVisible(False)
     hh = table.horizontalHeader()
     hh.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
-    hh.setSectionResizeMode(2, QHeaderView.ResizeMode.Stretch)
+    hh.setSectionResizeMode(stretch, QHeaderView.ResizeMode.Stretch)
     return table
+
+
+def measurement_table() -> QTableWidget:
+    """One row per measurement (frame, θ, site, mm, operator, review: an automatic line's
+    verdict), selected whole, read-only."""
+    return record_table(["frame", "θ [°]", "site", "mm", "operator", "review"], stretch=2)
+
+
+def choice_list(names) -> QListWidget:
+    """A list to pick one of ``names`` from (each item's user data is its name), all of them
+    in view at once, the first picked: not a drop-down, whose pop-up could open with a
+    neighbour under the pointer."""
+    names = list(names)
+    lst = QListWidget()
+    lst.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
+    for name in names:
+        item = QListWidgetItem(name)
+        item.setData(Qt.ItemDataRole.UserRole, name)
+        lst.addItem(item)
+    lst.setCurrentRow(0)
+    lst.setFixedHeight(lst.sizeHintForRow(0) * len(names) + 6)
+    return lst
 
 
 class MeasureViewBox(pg.ViewBox):

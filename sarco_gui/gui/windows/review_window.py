@@ -45,7 +45,6 @@ import pyqtgraph as pg
 from PySide6.QtCore import QPoint, QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (
-    QAbstractItemView,
     QCheckBox,
     QFileDialog,
     QFormLayout,
@@ -53,8 +52,6 @@ from PySide6.QtWidgets import (
     QHBoxLayout,
     QLabel,
     QLineEdit,
-    QListWidget,
-    QListWidgetItem,
     QMainWindow,
     QMenu,
     QMessageBox,
@@ -78,7 +75,7 @@ from sarco_gui.gui.panels import (
 )
 from sarco_gui.gui.views.panorama import PanoramaPanel
 from sarco_gui.gui.widgets.estop import EmergencyStop, EmergencyStopButton
-from sarco_gui.gui.widgets.measure import MeasureViewBox, measurement_table
+from sarco_gui.gui.widgets.measure import MeasureViewBox, choice_list, measurement_table
 from sarco_gui.gui.windows.report_export import ReportExport
 from sarco_gui.store.catalog import SessionData, live_state
 from sarco_gui.store.measurements import (
@@ -284,14 +281,7 @@ class ReviewWindow(QMainWindow):
         self.operator.editingFinished.connect(self._operator_changed)
         # a list, not a drop-down: every site in view, the current one highlighted, one click
         # (a combo box's pop-up could open with a neighbour under the pointer)
-        self.site_list = QListWidget()
-        self.site_list.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
-        for name in SITES:
-            item = QListWidgetItem(name)
-            item.setData(Qt.ItemDataRole.UserRole, name)
-            self.site_list.addItem(item)
-        self.site_list.setCurrentRow(0)
-        self.site_list.setFixedHeight(self.site_list.sizeHintForRow(0) * len(SITES) + 6)
+        self.site_list = choice_list(SITES)
         self.site_list.currentRowChanged.connect(self._site_changed)
         self.label = QLineEdit("")
         self.label.setPlaceholderText("name of a custom site")
