@@ -659,6 +659,34 @@ def _observer(operator: str) -> list:
     ]
 
 
+def _group_context(tracking: str, rid: str, kind: str, operator: str, site: str,
+                   label: str) -> list:
+    """What TID 1501 says of one measurement group before its value: the tracking identifier
+    and UID (``rid``, a uuid4 hex, as is; else a UID derived from ``kind`` and it), who
+    measured (:func:`_observer`) and the finding site in the local scheme."""
+    code, meaning = SITE_CODES.get(site, SITE_CODES["custom"])
+    if site == "custom" and label:
+        meaning = f"custom: {label}"[:64]
+    return [
+        _item("HAS OBS CONTEXT", "TEXT", ("112039", "DCM", "Tracking Identifier"),
+              TextValue=tracking[:64]),
+        _item("HAS OBS CONTEXT", "UIDREF", ("112040", "DCM", "Tracking Unique Identifier"),
+              UID=f"2.25.{int(rid, 16)}" if _is_hex32(rid) else _uid(kind, rid)),
+        *_observer(operator),
+        _item("HAS CONCEPT MOD", "CODE", ("363698007", "SCT", "Finding Site"),
+              ConceptCodeSequence=[_code(code, LOCAL_SCHEME, meaning)]),
+    ]
+
+
+def _measured(value: float, unit: str, unit_meaning: str):
+    """A NUM's measured value (both the decimal string and the float), in a UCUM unit."""
+    mv = _pydicom().Dataset()
+    mv.NumericValue = _ds_full(round(value, 4))
+    mv.FloatingPointValue = float(value)
+    mv.MeasurementUnitsCodeSequence = [_code(unit, "UCUM", unit_meaning)]
+    return mv
+
+
 def _outline_groups(outlines, pano_ref, grid) -> list:
     """One measurement group per cross-sectional area outline: its region, who drew it, the
     area in cm² and, when the panorama is exported too, the polygon on it (DICOM image
@@ -667,26 +695,12 @@ def _outline_groups(outlines, pano_ref, grid) -> list:
     groups, counts = [], {}
     for o in outlines:
         counts[o.region] = counts.get(o.region, 0) + 1
-        code, meaning = SITE_CODES.get(o.region, SITE_CODES["custom"])
-        if o.region == "custom" and o.label:
-            meaning = f"custom: {o.label}"[:64]
         g = _item("CONTAINS", "CONTAINER", ("125007", "DCM", "Measurement Group"),
                   ContinuityOfContent="SEPARATE")
-        content = [
-            _item("HAS OBS CONTEXT", "TEXT", ("112039", "DCM", "Tracking Identifier"),
-                  TextValue=f"{o.region} area {counts[o.region]}"[:64]),
-            _item("HAS OBS CONTEXT", "UIDREF", ("112040", "DCM", "Tracking Unique Identifier"),
-                  UID=f"2.25.{int(o.id, 16)}" if _is_hex32(o.id) else _uid("outline", o.id)),
-            *_observer(o.operator),
-            _item("HAS CONCEPT MOD", "CODE", ("363698007", "SCT", "Finding Site"),
-                  ConceptCodeSequence=[_code(code, LOCAL_SCHEME, meaning)]),
-        ]
+        content = _group_context(f"{o.region} area {counts[o.region]}", o.id, "outline",
+                                 o.operator, o.region, o.label)
         num = _item("CONTAINS", "NUM", ("42798000", "SCT", "Area"))
-        mv = pydicom.Dataset()
-        mv.NumericValue = _ds_full(round(o.area_cm2, 4))
-        mv.FloatingPointValue = float(o.area_cm2)
-        mv.MeasurementUnitsCodeSequence = [_code("cm2", "UCUM", "square centimeter")]
-        num.MeasuredValueSequence = [mv]
+        num.MeasuredValueSequence = [_measured(o.area_cm2, "cm2", "square centimeter")]
         if pano_ref is not None and grid is not None:
             # DICOM's image coordinates: (0, 0) the top left corner of the image, so the
             # centre of the grid's pixel (c, r) is at (c + ½, r + ½)
@@ -709,7 +723,6 @@ def _outline_groups(outlines, pano_ref, grid) -> list:
 
 
 def _measurement_groups(ms, frame_numbers: dict[int, int], us_ref, ident: StudyIdentity):
-
     pydicom = _pydicom()
     groups, left_out = [], []
     counts: dict[str, int] = {}
@@ -719,27 +732,12 @@ def _measurement_groups(ms, frame_numbers: dict[int, int], us_ref, ident: StudyI
             left_out.append(m)
             continue
         counts[m.site] = counts.get(m.site, 0) + 1
-        code, meaning = SITE_CODES[m.site]
-        if m.site == "custom" and m.label:
-            meaning = f"custom: {m.label}"[:64]
         g = _item("CONTAINS", "CONTAINER", ("125007", "DCM", "Measurement Group"),
                   ContinuityOfContent="SEPARATE")
-        content = [
-            _item("HAS OBS CONTEXT", "TEXT", ("112039", "DCM", "Tracking Identifier"),
-                  TextValue=f"{m.site} {counts[m.site]}"[:64]),
-            _item("HAS OBS CONTEXT", "UIDREF", ("112040", "DCM", "Tracking Unique Identifier"),
-                  UID=f"2.25.{int(m.id, 16)}" if _is_hex32(m.id) else _uid("measurement",
-                                                                             m.id)),
-        ]
-        content += _observer(m.operator)
-        content.append(_item("HAS CONCEPT MOD", "CODE", ("363698007", "SCT", "Finding Site"),
-                             ConceptCodeSequence=[_code(code, LOCAL_SCHEME, meaning)]))
+        content = _group_context(f"{m.site} {counts[m.site]}", m.id, "measurement", m.operator,
+                                 m.site, m.label)
         num = _item("CONTAINS", "NUM", ("410668003", "SCT", "Length"))
-        mv = pydicom.Dataset()
-        mv.NumericValue = _ds_full(round(m.thickness_mm, 4))
-        mv.FloatingPointValue = float(m.thickness_mm)
-        mv.MeasurementUnitsCodeSequence = [_code("mm", "UCUM", "millimeter")]
-        num.MeasuredValueSequence = [mv]
+        num.MeasuredValueSequence = [_measured(m.thickness_mm, "mm", "millimeter")]
         # the two points, on the frame they were placed on (column, row; DICOM's image
         # coordinates, as the review placed them)
         scoord = _item("INFERRED FROM", "SCOORD", ("121112", "DCM", "Source of Measurement"),
