@@ -38,37 +38,11 @@ def add_action(actions) -> None:
 
 def cmd_export_csv(args: argparse.Namespace) -> int:
     from sarco_gui.cli.export import audited  # noqa: PLC0415
-    from sarco_gui.errors import SarcoError  # noqa: PLC0415
-    from sarco_gui.store.catalog import is_session_folder  # noqa: PLC0415
-    from sarco_gui.store.measurements import (  # noqa: PLC0415
-        csa_csv_path,
-        export_csv,
-        export_outlines_csv,
-        read_measurements,
-        read_outlines,
-    )
+    from sarco_gui.store.measurements import export_session_csv  # noqa: PLC0415
 
     session, out = Path(args.session), Path(args.out)
-
-    def run():
-        if not session.is_dir() or not is_session_folder(session):
-            raise SarcoError(f"{session}: not a session folder")
-        if out.suffix.lower() != ".csv":
-            raise SarcoError(f"{out}: give a file name ending in .csv")
-        if not out.parent.is_dir():
-            raise SarcoError(f"{out.parent}: no such folder")
-        ms, problems = read_measurements(session)
-        outlines, more = read_outlines(session)
-        csa = csa_csv_path(out) if outlines else None
-        try:
-            export_csv(ms, out)
-            if csa is not None:
-                export_outlines_csv(outlines, csa)
-        except OSError as exc:
-            raise SarcoError(f"{out}: cannot be written ({exc.strerror or exc})") from None
-        return ms, outlines, csa, problems + [p for p in more if p not in problems]
-
-    ms, outlines, csa, problems = audited(args, session, "csv", out, run)
+    res = audited(args, session, "csv", out, lambda: export_session_csv(session, out))
+    ms, outlines, csa, problems = res.measurements, res.outlines, res.csa_path, res.problems
     by_op = Counter(m.operator for m in ms)
     if args.json:
         print(json.dumps({"session": str(session), "file": str(out),

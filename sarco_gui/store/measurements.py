@@ -36,13 +36,14 @@ from collections.abc import Iterable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-from sarco_gui.errors import SessionFormatError
+from sarco_gui.errors import SarcoError, SessionFormatError
 from sarco_gui.store.csvfile import write_csv
 from sarco_gui.store.durable import fsync_dir
 
 __all__ = ["AUTO_PREFIX", "CSV_COLUMNS", "GUIDE_OFFSETS_MM", "LOG_NAME", "OUTLINE_CSV_COLUMNS",
            "REGIONS", "SITES", "SITE_GROUPS", "VERDICTS", "Corner", "Measurement",
-           "MeasurementBook", "Outline", "Review", "csa_csv_path", "export_csv",
+           "CsvExport", "MeasurementBook", "Outline", "Review", "csa_csv_path", "export_csv",
+           "export_session_csv",
            "export_outlines_csv", "is_automatic", "next_site", "read_measurements",
            "read_outlines", "region_key", "thickness_mm"]
 
@@ -936,3 +937,50 @@ def export_outlines_csv(outlines: Iterable[Outline], path: str | Path) -> None:
         [o.id, o.region, o.label, o.operator, _num(o.area_cm2), len(o.polygon_mm),
          _num(perimeter_mm(o.polygon_mm)), o.created_at, o.modified_at, o.panorama,
          ";".join(f"{x!r} {y!r}" for x, y in o.polygon_mm)] for o in outlines)])
+
+
+@dataclass
+class CsvExport:
+    """What :func:`export_session_csv` wrote: the measurements, the outlines (in ``csa_path``
+    beside, None when there are none) and what the book could not read."""
+
+    measurements: list[Measurement]
+    outlines: list[Outline]
+    csa_path: Path | None
+    problems: list[str]
+
+
+def export_session_csv(session: str | Path, out: str | Path) -> CsvExport:
+    """A session's current measurements, every operator's, into ``out`` (a .csv), and its
+    outlines beside it (:func:`csa_csv_path`), each atomically — ``sarco export csv`` and the
+    review window's Export CSV.
+
+    Raises
+    ------
+    SessionFormatError
+        ``session`` is not a session folder.
+    SarcoError
+        ``out`` is not a .csv in an existing folder, or a file cannot be written (the
+        message names it and the OS error).
+    """
+    from sarco_gui.store.catalog import is_session_folder  # noqa: PLC0415
+
+    session, out = Path(session), Path(out)
+    if not session.is_dir() or not is_session_folder(session):
+        raise SessionFormatError(f"{session}: not a session folder")
+    if out.suffix.lower() != ".csv":
+        raise SarcoError(f"{out}: give a file name ending in .csv")
+    if not out.parent.is_dir():
+        raise SarcoError(f"{out.parent}: no such folder")
+    ms, problems = read_measurements(session)
+    outlines, more = read_outlines(session)
+    csa = csa_csv_path(out) if outlines else None
+    try:
+        export_csv(ms, out)
+        if csa is not None:
+            export_outlines_csv(outlines, csa)
+    except OSError as exc:
+        raise SarcoError(f"{out}: cannot be written ({exc.strerror or exc})") \
+            from None
+    return CsvExport(ms, outlines, csa, problems + [p for p in more if p not in problems])
+

@@ -218,31 +218,17 @@ def slicer_job(folder: Path, out: Path) -> ExportJob:
 
 def csv_job(folder: Path, out: Path) -> ExportJob:
     """Every operator's measurements (and outlines) as CSV (``sarco export csv``)."""
-    from sarco_gui.store.measurements import (  # noqa: PLC0415
-        csa_csv_path,
-        export_csv,
-        export_outlines_csv,
-        read_measurements,
-        read_outlines,
-    )
+    from sarco_gui.store.measurements import export_session_csv  # noqa: PLC0415
 
     def run(progress, cancelled):
-        progress("reading the measurement book", 0.2)
-        ms, _ = read_measurements(folder)
-        outlines, _ = read_outlines(folder)
         if cancelled():
             raise Cancelled("cancelled: nothing was written")
-        try:
-            export_csv(ms, out)
-            if outlines:
-                export_outlines_csv(outlines, csa_csv_path(out))
-        except OSError as exc:
-            raise SarcoError(f"{out}: cannot be written ({exc.strerror or exc})") from None
-        return len(ms), len(outlines)
+        progress("reading the measurement book", 0.2)
+        return export_session_csv(folder, out)
 
     def describe(res):
-        n, k = res
-        more = f" and {k} outlines ({csa_csv_path(out).name})" if k else ""
+        n, k = len(res.measurements), len(res.outlines)
+        more = f" and {k} outlines ({res.csa_path.name})" if k else ""
         return f"CSV written: {out} ({n} measurements{more})", {"measurements": n,
                                                                   "outlines": k}
     return ExportJob("csv", out, "Writing the CSV", run, describe, title="Export CSV")
