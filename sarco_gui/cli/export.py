@@ -18,7 +18,7 @@ from pathlib import Path
 
 from sarco_gui.cli import export_csv, export_dicom, export_report, export_slicer
 
-__all__ = ["ACTIONS", "add_operator", "add_parser", "audited"]
+__all__ = ["ACTIONS", "add_operator", "add_parser", "audited", "record"]
 
 # the modules whose add_action(actions) adds an export kind, in the order `--help` lists them
 ACTIONS = (export_dicom, export_slicer, export_csv, export_report)
@@ -31,31 +31,35 @@ def add_operator(p) -> None:
                         "login name)")
 
 
-def audited(args, session: Path, kind: str, destination, run):
-    """Run the export ``run()`` and record it in the sessions folder's audit trail
-    (``store.registry.record_export``): done, or failed with the error, which is raised
-    again. A journal that cannot be written is a warning line: the export stays done."""
-    from sarco_gui.errors import CatalogError, SarcoError  # noqa: PLC0415
+def record(args, session: Path, kind: str, destination, outcome: str, details: dict) -> None:
+    """Record an export of ``session`` in its sessions folder's audit trail
+    (``store.registry.record_export``), by ``--operator`` or the login name; a journal that
+    cannot be written is a warning line (the export stays as it ended)."""
+    from sarco_gui.errors import CatalogError  # noqa: PLC0415
     from sarco_gui.store.registry import record_export  # noqa: PLC0415
 
+    if not Path(session).is_dir():
+        return  # not a session: the error says so; there is nothing to audit
     who = (getattr(args, "operator", None) or getpass.getuser() or "unknown").strip()
+    try:
+        record_export(session, kind=kind, destination=destination, operator=who,
+                      outcome=outcome, details=details)
+    except CatalogError as exc:
+        print(f"sarco: warning: the {kind} export was not recorded in the audit trail: "
+              f"{exc}", file=sys.stderr)
 
-    def note(outcome: str, details: dict) -> None:
-        if not Path(session).is_dir():
-            return  # not a session: the error says so; there is nothing to audit
-        try:
-            record_export(session, kind=kind, destination=destination, operator=who,
-                          outcome=outcome, details=details)
-        except CatalogError as exc:
-            print(f"sarco: warning: the export was not recorded in the audit trail: {exc}",
-                  file=sys.stderr)
+
+def audited(args, session: Path, kind: str, destination, run):
+    """Run the export ``run()`` and :func:`record` it: done, or failed with the error, which
+    is raised again."""
+    from sarco_gui.errors import SarcoError  # noqa: PLC0415
 
     try:
         res = run()
     except SarcoError as exc:
-        note("failed", {"error": str(exc)})
+        record(args, session, kind, destination, "failed", {"error": str(exc)})
         raise
-    note("done", {})
+    record(args, session, kind, destination, "done", {})
     return res
 
 

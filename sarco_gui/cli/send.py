@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 __all__ = ["add_parser", "cmd_send"]
@@ -98,31 +96,14 @@ def _progress(enabled: bool):
     return show
 
 
-def _audit(args, session: Path, pacs, report) -> None:
-    """Record the send in the sessions folder's audit trail (a warning if it cannot be)."""
-    import getpass  # noqa: PLC0415
-
-    from sarco_gui.errors import CatalogError  # noqa: PLC0415
-    from sarco_gui.store.registry import record_export  # noqa: PLC0415
-
-    who = (getattr(args, "operator", None) or getpass.getuser() or "unknown").strip()
-    try:
-        record_export(session, kind="pacs", destination=str(pacs), operator=who,
-                      outcome="done" if report.ok else "failed",
-                      details={"stored": len(report.stored), "files": len(report.outcomes)})
-    except CatalogError as exc:
-        print(f"sarco: warning: the send was not recorded in the audit trail: {exc}",
-              file=sys.stderr)
-
-
 def cmd_send(args: argparse.Namespace) -> int:
+    from sarco_gui.cli.export import record  # noqa: PLC0415
     from sarco_gui.store.dicom_export import (  # noqa: PLC0415
         DicomExportError,
-        export_session,
         is_export_folder,
         read_manifest,
     )
-    from sarco_gui.store.pacs import echo, send_files  # noqa: PLC0415
+    from sarco_gui.store.pacs import echo, send_files, send_session  # noqa: PLC0415
 
     pacs = _address(args)
     if args.echo:
@@ -136,32 +117,25 @@ def cmd_send(args: argparse.Namespace) -> int:
     if not session.is_dir():
         raise DicomExportError(f"{session}: not a folder")
     echo_ms = echo(pacs, retries=args.retries)  # an unreachable PACS is said before exporting
-    tmp = None
-    try:
-        if is_export_folder(session):
-            if args.deidentify:
-                raise DicomExportError(f"{session}: an export folder is sent as it is; "
-                                       "de-identify when exporting (sarco export dicom "
-                                       "--deidentify)")
-            manifest = read_manifest(session)
-            paths = [session / f["file"] for f in manifest["files"]]
-            n_frames = manifest.get("n_frames")
-        else:
-            tmp = Path(tempfile.mkdtemp(prefix="sarco-send-"))
-            res = export_session(session, tmp / "dicom", deidentify_files=args.deidentify,
-                                 skip_damaged=args.skip_damaged_frames)
-            paths = [f.path for f in res.files]
-            n_frames = res.n_frames
-        tty = sys.stderr.isatty() and not args.json
+    tty = sys.stderr.isatty() and not args.json
+    if is_export_folder(session):
+        if args.deidentify:
+            raise DicomExportError(f"{session}: an export folder is sent as it is; "
+                                   "de-identify when exporting (sarco export dicom "
+                                   "--deidentify)")
+        manifest = read_manifest(session)
+        paths = [session / f["file"] for f in manifest["files"]]
+        n_frames = manifest.get("n_frames")
         report = send_files(paths, pacs, retries=args.retries, progress=_progress(tty))
-        if tmp is not None:  # a session folder: the send goes into its audit trail
-            _audit(args, session, pacs, report)
-        if tty:
-            print(file=sys.stderr)
-        report.echo_ms = round(echo_ms, 1)
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+    else:  # a session folder: exported on the way, and the send goes into its audit trail
+        report, n_frames = send_session(session, pacs, deidentify=args.deidentify,
+                                        skip_damaged=args.skip_damaged_frames,
+                                        retries=args.retries, progress=_progress(tty))
+        record(args, session, "pacs", str(pacs), "done" if report.ok else "failed",
+               {"stored": len(report.stored), "files": len(report.outcomes)})
+    if tty:
+        print(file=sys.stderr)
+    report.echo_ms = round(echo_ms, 1)
     if args.json:
         print(json.dumps({"session": str(session), "n_frames": n_frames,
                           **report.as_dict()}, indent=2))

@@ -18,8 +18,6 @@ say what each export runs and how its outcome reads in the status bar.
 from __future__ import annotations
 
 import logging
-import shutil
-import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -238,13 +236,12 @@ def send_job(folder: Path, pacs: str, aet: str, calling_aet: str,
              deidentify: bool) -> ExportJob:
     """The session's DICOM stored in a PACS (``sarco send``): C-ECHO, then the export into a
     temporary folder, then C-STORE of each file (cancel stops before the next one)."""
-    from sarco_gui.store.dicom_export import export_session  # noqa: PLC0415
     from sarco_gui.store.pacs import (  # noqa: PLC0415
         DEFAULT_CALLING_AET,
         PacsAddress,
         echo,
         parse_address,
-        send_files,
+        send_session,
     )
 
     host, port = parse_address(pacs, "PACS address")
@@ -253,18 +250,13 @@ def send_job(folder: Path, pacs: str, aet: str, calling_aet: str,
     def run(progress, cancelled):
         progress("C-ECHO", 0.02)
         echo(address)
-        tmp = Path(tempfile.mkdtemp(prefix="sarco-send-"))
-        try:
-            check = _frames_check(folder, lambda s, f: progress(s, 0.5 * f), cancelled,
-                                  "writing DICOM")
-            res = export_session(folder, tmp / "dicom", deidentify_files=deidentify,
-                                 check=check)
-            return send_files([f.path for f in res.files], address,
-                              progress=lambda i, n, name: progress(
-                                  f"storing {name}", 0.5 + 0.5 * i / max(n, 1)),
-                              cancelled=cancelled)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+        check = _frames_check(folder, lambda s, f: progress(s, 0.5 * f), cancelled,
+                              "writing DICOM")
+        report, _ = send_session(folder, address, deidentify=deidentify, check=check,
+                                 progress=lambda i, n, name: progress(
+                                     f"storing {name}", 0.5 + 0.5 * i / max(n, 1)),
+                                 cancelled=cancelled)
+        return report
 
     def describe(rep):
         not_sent = [o for o in rep.outcomes if not o.stored]
