@@ -288,6 +288,34 @@ def _read_frames(path: Path, problems: list[str]) -> dict:
     return frames
 
 
+def _read_frame_extras(path: Path) -> dict[str, dict[int, float]]:
+    """frames.csv's columns beyond :data:`FRAME_COLUMNS`: column → {frame index → value}."""
+    out: dict[str, dict[int, float]] = {}
+    try:
+        with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+            rows = csv.reader(fh)
+            header = next(rows, [])
+            if "index" not in header:
+                return out
+            ic = header.index("index")
+            extra = [(k, c) for k, c in enumerate(header) if c not in FRAME_COLUMNS]
+            for c in (c for _, c in extra):
+                out[c] = {}
+            for row in rows:
+                try:
+                    idx = int(row[ic])
+                except (ValueError, IndexError):
+                    continue
+                for k, c in extra:
+                    try:
+                        out[c][idx] = float(row[k])
+                    except (ValueError, IndexError):
+                        continue
+    except (OSError, csv.Error):
+        pass
+    return out
+
+
 def _spacing(value) -> tuple[float, float] | None:
     try:
         a, b = (float(v) for v in value)
@@ -314,10 +342,21 @@ class SessionData:
     fit: dict | None
     problems: list[str] = field(default_factory=list)
     _cloud: np.ndarray | None = field(default=None, repr=False)
+    _extra: dict[str, dict[int, float]] | None = field(default=None, repr=False)
 
     @property
     def n_frames(self) -> int:
         return len(self.frames["file"])
+
+    def frame_column(self, name: str) -> np.ndarray:
+        """frames.csv's optional column ``name`` (one written after :data:`FRAME_COLUMNS`:
+        ``pose_gap_ms``, ``spacing_axial_mm``, …) as floats, one per row of ``frames``; NaN
+        where the file has no such column or the value is empty or unreadable. The file is
+        read once for all of them."""
+        if self._extra is None:
+            self._extra = _read_frame_extras(self.folder / "frames.csv")
+        col = self._extra.get(name, {})
+        return np.array([col.get(int(i), np.nan) for i in self.frames["index"]], dtype=float)
 
     def frame_path(self, i: int) -> Path:
         if not -self.n_frames <= i < self.n_frames:

@@ -358,37 +358,16 @@ def _read_frames(session, skip_damaged: bool, check: Callable[[], None]):
     return np.stack(images), rows, damaged
 
 
-def _frame_spacing_columns(folder: Path) -> list[tuple[float, float]] | None:
-    """The per-frame spacing columns of frames.csv, where the file has them."""
-    import csv  # noqa: PLC0415
-
-    try:
-        with open(folder / "frames.csv", newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, [])
-            if "spacing_axial_mm" not in header or "spacing_lateral_mm" not in header:
-                return None
-            a, b = header.index("spacing_axial_mm"), header.index("spacing_lateral_mm")
-            out = []
-            for row in reader:
-                try:
-                    out.append((float(row[a]), float(row[b])))
-                except (ValueError, IndexError):
-                    continue
-            return out
-    except OSError:
-        return None
-
-
 def _check_spacing(session) -> tuple[float, float]:
     sp = session.spacing_mm
     if sp is None:
         raise DicomExportError(f"{session.folder / 'session.json'}: the frames' pixel spacing "
                                "is unknown (no frame_spacing_mm): a DICOM image without it "
                                "cannot be measured")
-    per_frame = _frame_spacing_columns(session.folder)
-    if per_frame:
-        arr = np.array(per_frame)
+    arr = np.stack([session.frame_column("spacing_axial_mm"),
+                    session.frame_column("spacing_lateral_mm")], axis=1)
+    arr = arr[np.isfinite(arr).all(axis=1)]
+    if len(arr):
         if np.any(np.abs(arr - np.array(sp)) > 1e-4 * np.array(sp) + 1e-6):
             k = int(np.flatnonzero(np.any(np.abs(arr - np.array(sp)) > 1e-4 * np.array(sp)
                                           + 1e-6, axis=1))[0])

@@ -20,7 +20,6 @@ recomputes it from the frames whenever asked.
 
 from __future__ import annotations
 
-import csv
 import datetime as _dt
 import json
 import math
@@ -101,26 +100,6 @@ def _calibration(meta: dict) -> tuple[Rigid, dict]:
                    "image_to_probe": rigid.as_dict()}
 
 
-def _extra_by_index(folder: Path, name: str, indices: np.ndarray) -> np.ndarray:
-    """frames.csv's optional column ``name`` as floats for the frames ``indices`` (NaN where
-    the column or the value is absent or unreadable)."""
-    vals: dict[int, float] = {}
-    try:
-        with open(folder / "frames.csv", newline="", encoding="utf-8") as fh:
-            rows = csv.reader(fh)
-            header = next(rows, [])
-            if name in header and "index" in header:
-                k, ic = header.index(name), header.index("index")
-                for row in rows:
-                    try:
-                        vals[int(row[ic])] = float(row[k])
-                    except (ValueError, IndexError):
-                        continue
-    except (OSError, UnicodeDecodeError, csv.Error):
-        pass
-    return np.array([vals.get(int(i), np.nan) for i in indices], dtype=float)
-
-
 def session_poses(data: SessionData) -> SessionPoses:
     """Every frame's placement (see :class:`SessionPoses`).
 
@@ -146,7 +125,7 @@ def session_poses(data: SessionData) -> SessionPoses:
         if good.sum() > 1:
             order = np.argsort(tt[good])
             z = np.interp(t, tt[good][order], tz[good][order], left=np.nan, right=np.nan)
-    gap = _extra_by_index(data.folder, "pose_gap_ms", fr["index"])
+    gap = data.frame_column("pose_gap_ms")
     ok, left, why = usable_frames(fr["theta_deg"], fr["r_mm"], fr["psi_deg"], fr["force_n"],
                                   gap, z)
     z_plane = float(np.nanmedian(z[ok])) if np.isfinite(z[ok]).any() else 0.0

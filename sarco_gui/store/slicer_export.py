@@ -38,8 +38,6 @@ The file is written to ``NAME.part`` beside it, flushed to the disk and renamed:
 
 from __future__ import annotations
 
-import csv
-import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -184,24 +182,11 @@ def _calibration(s: SessionData) -> tuple[Rigid, dict]:
 def _spacings(s: SessionData) -> np.ndarray:
     """(N, 2) (axial, lateral) mm per pixel of each frame: frames.csv's own columns, else the
     session's spacing (session.json, a frame's ground truth)."""
-    by_index: dict[int, tuple[float, float]] = {}
-    try:
-        with open(s.folder / "frames.csv", newline="", encoding="utf-8",
-                  errors="replace") as f:
-            for row in csv.DictReader(f):
-                try:
-                    a = float(row.get("spacing_axial_mm") or "nan")
-                    b = float(row.get("spacing_lateral_mm") or "nan")
-                    k = int(row["index"])
-                except (TypeError, ValueError, KeyError):
-                    continue
-                if a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b):
-                    by_index[k] = (a, b)
-    except OSError:
-        pass
+    a, b = s.frame_column("spacing_axial_mm"), s.frame_column("spacing_lateral_mm")
+    own = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
     out = np.empty((s.n_frames, 2))
     for i, k in enumerate(s.frames["index"]):
-        sp = by_index.get(int(k), s.spacing_mm)
+        sp = (a[i], b[i]) if own[i] else s.spacing_mm
         if sp is None:
             raise SessionFormatError(f"{s.folder}: frame {k} has no pixel spacing (frames.csv "
                                      "spacing columns, session.json frame_spacing_mm)")

@@ -127,3 +127,12 @@ def test_the_twins_bean_curd_block_outlined_in_the_panorama_matches_its_truth(
     area = info.meta["areas_cm2"]["bean curd"]
     assert area == pytest.approx(t.area_cm2, rel=0.03)
     assert float(np.median(boundary_distances(auto, t.polygon_mm))) <= 0.3
+
+
+def test_the_session_reader_gives_frames_csvs_optional_columns_by_frame(tmp_path):
+    d = _write(tmp_path / "s", np.linspace(-5, 5, 6), slow_pose=(2,))
+    data = open_session(d)
+    gap = data.frame_column("pose_gap_ms")
+    assert gap.tolist() == [5.0, 5.0, 500.0, 5.0, 5.0, 5.0]
+    np.testing.assert_allclose(data.frame_column("spacing_axial_mm"), SPACING[0])
+    assert np.isnan(data.frame_column("no such column")).all()
