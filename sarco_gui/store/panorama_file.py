@@ -144,15 +144,17 @@ def session_poses(data: SessionData) -> SessionPoses:
 def build_panorama(folder: str | Path, *, pixel_mm: float | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    cancelled: Callable[[], bool] | None = None,
-                   data: SessionData | None = None) -> PanoramaInfo:
+                   data: SessionData | None = None,
+                   poses: SessionPoses | None = None) -> PanoramaInfo:
     """Compound the session's frames into a panorama (not saved: see :func:`save_panorama`).
 
     ``pixel_mm`` defaults to the finer of the frames' spacings. A frame that cannot be read
     (missing, damaged, another size) is left out and counted; ``cancelled()`` true stops and
-    raises :class:`SarcoError` (nothing is written).
+    raises :class:`SarcoError` (nothing is written). ``data`` and ``poses``: the session read
+    and its frames' placements, when the caller has them already.
     """
     data = open_session(folder) if data is None else data
-    poses = session_poses(data)
+    poses = session_poses(data) if poses is None else poses
     px = float(pixel_mm) if pixel_mm is not None else float(min(poses.spacing_mm))
     if not (px > 0 and math.isfinite(px)):
         raise SarcoError(f"pixel size must be a positive number of mm, got {pixel_mm!r}")
@@ -390,12 +392,14 @@ def make_panorama(folder: str | Path, *, out: str | Path | None = None,
         return lambda d, t: progress(stage, lo + (hi - lo) * d / max(t, 1))
 
     split = 0.45 if outlines else 1.0
-    info = build_panorama(folder, pixel_mm=pixel_mm, data=data, cancelled=cancelled,
+    poses = session_poses(data)
+    info = build_panorama(folder, pixel_mm=pixel_mm, data=data, poses=poses,
+                          cancelled=cancelled,
                           progress=step("compounding the frames", 0.0, split))
     info.meta["frame_indices"] = info.panorama.frame_indices
     if outlines:
         subject = session_subject(data.meta)
-        auto = auto_outlines(data, session_poses(data), subject, cancelled=cancelled,
+        auto = auto_outlines(data, poses, subject, cancelled=cancelled,
                              progress=step("outlining the layers", split, 1.0))
         outs = auto["outlines"]
         info.meta.update({
