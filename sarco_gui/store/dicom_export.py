@@ -329,12 +329,15 @@ def _read_png(path: Path) -> np.ndarray:
         raise DicomExportError(f"{path}: frame cannot be read ({exc})") from None
 
 
-def _read_frames(session, skip_damaged: bool, check: Callable[[], None]):
+def _read_frames(session, skip_damaged: bool, check: Callable[[], None],
+                 progress: Callable[[str, float], None] | None = None):
     """(stack (N, H, W) uint8, row positions used, damaged-frame lines)."""
     images, rows, damaged = [], [], []
     shape = None
     for i in range(session.n_frames):
         check()
+        if progress is not None:
+            progress("reading the frames", 0.9 * i / session.n_frames)
         path = session.frame_path(i)
         try:
             img = _read_png(path)
@@ -1135,8 +1138,11 @@ def _write_part(ds, path: Path) -> None:
 def export_session(folder: str | Path, out: str | Path, *, deidentify_files: bool = False,
                    identity: StudyIdentity | None = None, report_pdf: Path | None = None,
                    skip_damaged: bool = False, check: Callable[[], None] | None = None,
+                   progress: Callable[[str, float], None] | None = None,
                    now: _dt.datetime | None = None) -> DicomExport:
     """Export the session ``folder`` into the new or empty folder ``out`` (see the module).
+    ``check()`` is called before each frame and each file (raising in it stops the export,
+    nothing left); ``progress(stage, fraction)`` says how far it is.
 
     Raises
     ------
@@ -1167,7 +1173,7 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
     ident = identity or identity_from_session(meta, folder)
     spacing = _check_spacing(session)
     notes = [p for p in session.problems]
-    stack, rows, damaged = _read_frames(session, skip_damaged, check)
+    stack, rows, damaged = _read_frames(session, skip_damaged, check, progress)
     pano = _panorama(folder)
     ms, problems = read_measurements(folder)
     notes += [f"measurements: {p}" for p in problems]
@@ -1210,6 +1216,8 @@ def export_session(folder: str | Path, out: str | Path, *, deidentify_files: boo
     try:
         for kind, ds, n in datasets:
             check()
+            if progress is not None:
+                progress(f"writing {FILE_NAMES[kind]}", 0.9)
             final = out / FILE_NAMES[kind]
             part = final.with_name(final.name + ".part")
             parts.append(part)

@@ -429,10 +429,11 @@ def _store_pending(assoc, heads, pending, report, progress, cancelled=None):
 def send_session(session: Path, pacs: PacsAddress, *, deidentify: bool = False,
                  skip_damaged: bool = False, retries: int = 2,
                  check: Callable[[], None] | None = None,
+                 export_progress: Callable[[str, float], None] | None = None,
                  progress: Callable[[int, int, str], None] | None = None,
                  cancelled: Callable[[], bool] | None = None) -> tuple[SendReport, int]:
     """Export the session folder as DICOM into a temporary folder (``dicom_export.
-    export_session``, ``check()`` asked between frames), C-STORE every file
+    export_session``, ``check()`` and ``export_progress`` passed on), C-STORE every file
     (:func:`send_files`), and remove the temporary files: (the report, frames exported)."""
     import shutil  # noqa: PLC0415
     import tempfile  # noqa: PLC0415
@@ -442,7 +443,8 @@ def send_session(session: Path, pacs: PacsAddress, *, deidentify: bool = False,
     tmp = Path(tempfile.mkdtemp(prefix="sarco-send-"))
     try:
         res = export_session(session, tmp / "dicom", deidentify_files=deidentify,
-                             skip_damaged=skip_damaged, check=check)
+                             skip_damaged=skip_damaged, check=check,
+                             progress=export_progress)
         report = send_files([f.path for f in res.files], pacs, retries=retries,
                             progress=progress, cancelled=cancelled)
         return report, res.n_frames

@@ -166,19 +166,11 @@ class BackgroundExport(QObject):
 
 
 # --- what each export runs ------------------------------------------------------------------
-def _frames_check(folder: Path, progress, cancelled, stage: str):
-    """A ``check()`` for the DICOM writer: raises :class:`Cancelled` when asked to stop and
-    reports each call (one per frame, then one per file) as progress."""
-    from sarco_gui.store.catalog import open_session  # noqa: PLC0415
-
-    n = max(1, open_session(folder).n_frames)
-    calls = [0]
-
+def _cancel_check(cancelled):
+    """A ``check()`` for the DICOM writer: raises :class:`Cancelled` when asked to stop."""
     def check() -> None:
         if cancelled():
             raise Cancelled("cancelled: nothing was written")
-        calls[0] += 1
-        progress(stage, min(0.99, calls[0] / (n + 4)))
     return check
 
 
@@ -187,8 +179,8 @@ def dicom_job(folder: Path, out: Path, deidentify: bool) -> ExportJob:
     from sarco_gui.store.dicom_export import export_session  # noqa: PLC0415
 
     def run(progress, cancelled):
-        check = _frames_check(folder, progress, cancelled, "reading and writing the frames")
-        return export_session(folder, out, deidentify_files=deidentify, check=check)
+        return export_session(folder, out, deidentify_files=deidentify,
+                              check=_cancel_check(cancelled), progress=progress)
 
     def describe(res):
         how = " (de-identified)" if res.deidentified else ""
@@ -250,9 +242,9 @@ def send_job(folder: Path, pacs: str, aet: str, calling_aet: str,
     def run(progress, cancelled):
         progress("C-ECHO", 0.02)
         echo(address)
-        check = _frames_check(folder, lambda s, f: progress(s, 0.5 * f), cancelled,
-                              "writing DICOM")
-        report, _ = send_session(folder, address, deidentify=deidentify, check=check,
+        report, _ = send_session(folder, address, deidentify=deidentify,
+                                 check=_cancel_check(cancelled),
+                                 export_progress=lambda s, f: progress(s, 0.5 * f),
                                  progress=lambda i, n, name: progress(
                                      f"storing {name}", 0.5 + 0.5 * i / max(n, 1)),
                                  cancelled=cancelled)
