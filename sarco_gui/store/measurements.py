@@ -30,7 +30,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-import os
 import uuid
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, replace
@@ -38,7 +37,7 @@ from pathlib import Path
 
 from sarco_gui.errors import SarcoError, SessionFormatError
 from sarco_gui.store.csvfile import write_csv
-from sarco_gui.store.durable import fsync_dir
+from sarco_gui.store.durable import append_json_lines
 
 __all__ = ["AUTO_PREFIX", "CSV_COLUMNS", "GUIDE_OFFSETS_MM", "LOG_NAME", "OUTLINE_CSV_COLUMNS",
            "REGIONS", "SITES", "SITE_GROUPS", "VERDICTS", "Corner", "Measurement",
@@ -869,22 +868,7 @@ class MeasurementBook:
         up to a line the replay skips."""
         if not events:
             return
-        data = "".join(json.dumps(e, ensure_ascii=False, separators=(",", ":")) + "\n"
-                       for e in events).encode("utf-8")
-        new_file = not self.path.exists()
-        fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
-        try:
-            size = os.fstat(fd).st_size
-            if size and os.pread(fd, 1, size - 1) != b"\n":
-                data = b"\n" + data  # end the line a killed program left half-written
-            written = os.write(fd, data)  # one write: lines of two books never interleave
-            while written < len(data):
-                written += os.write(fd, data[written:])
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        if new_file:
-            fsync_dir(self.folder)
+        append_json_lines(self.path, events)
         self._sync()  # replays our event (and any another book wrote just before it)
 
 

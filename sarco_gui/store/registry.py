@@ -52,7 +52,7 @@ from sarco_gui.store.catalog import (
     read_folder,
     sort_time,
 )
-from sarco_gui.store.durable import fsync_dir
+from sarco_gui.store.durable import append_json_lines, fsync_dir
 from sarco_gui.store.measurements import LOG_NAME, read_measurements
 from sarco_gui.store.session import is_recording
 
@@ -207,21 +207,7 @@ def root_of(folder: str | Path) -> Path:
 def _append_line(path: Path, obj: dict) -> None:
     """One JSON line, with one ``write``, fsynced (lines of two processes never interleave);
     a line a killed program left half-written is ended first."""
-    data = (json.dumps(obj, ensure_ascii=False, separators=(",", ":")) + "\n").encode("utf-8")
-    new = not path.exists()
-    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        size = os.fstat(fd).st_size
-        if size and os.pread(fd, 1, size - 1) != b"\n":
-            data = b"\n" + data
-        written = os.write(fd, data)
-        while written < len(data):
-            written += os.write(fd, data[written:])
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    if new:
-        fsync_dir(path.parent)
+    append_json_lines(path, [obj])
 
 
 def _journal(root: Path, event: str, operator: str = "", **fields) -> dict:
