@@ -48,7 +48,7 @@ from PySide6.QtWidgets import (
 )
 
 from sarco_gui.gui.drawing import fix_axes
-from sarco_gui.gui.widgets.measure import choice_list, record_table
+from sarco_gui.gui.widgets.measure import choice_list, pan_with, record_table
 from sarco_gui.store.measurements import REGIONS, MeasurementBook, Outline
 from sarco_gui.view.csa import (
     FREEHAND,
@@ -97,12 +97,7 @@ class PanoramaViewBox(pg.ViewBox):
 
     def mouseDragEvent(self, ev, axis=None) -> None:  # noqa: N802 - Qt API
         if ev.button() in (Qt.MouseButton.RightButton, Qt.MouseButton.MiddleButton):
-            ev.accept()
-            tr = fn.invertQTransform(self.childGroup.transform())
-            d = tr.map(ev.lastPos() - ev.pos()) - tr.map(QPointF(0.0, 0.0))
-            self._resetTarget()
-            self.translateBy(x=d.x(), y=d.y())
-            self.sigRangeChangedManually.emit(self.state["mouseEnabled"])
+            pan_with(self, ev)
             return
         if ev.button() == Qt.MouseButton.LeftButton and self.handler is not None:
             phase = "start" if ev.isStart() else "finish" if ev.isFinish() else "move"

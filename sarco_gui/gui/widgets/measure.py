@@ -16,7 +16,18 @@ from PySide6.QtWidgets import (
     QTableWidget,
 )
 
-__all__ = ["MeasureViewBox", "choice_list", "measurement_table", "record_table"]
+__all__ = ["MeasureViewBox", "choice_list", "measurement_table", "pan_with", "record_table"]
+
+
+def pan_with(vb: pg.ViewBox, ev) -> None:
+    """Move ``vb``'s view with the pointer of a drag event (pyqtgraph's own left-button pan,
+    for whichever button a view box gives it)."""
+    ev.accept()
+    tr = fn.invertQTransform(vb.childGroup.transform())
+    d = tr.map(ev.lastPos() - ev.pos()) - tr.map(QPointF(0.0, 0.0))
+    vb._resetTarget()
+    vb.translateBy(x=d.x(), y=d.y())
+    vb.sigRangeChangedManually.emit(vb.state["mouseEnabled"])
 
 
 def record_table(headers, stretch: int) -> QTableWidget:
@@ -122,10 +133,4 @@ class MeasureViewBox(pg.ViewBox):
             self.picked.emit(p1, self.mapSceneToView(ev.scenePos()))
 
     def _pan(self, ev) -> None:
-        """Move the frame with the pointer (pyqtgraph's own left-button pan)."""
-        ev.accept()
-        tr = fn.invertQTransform(self.childGroup.transform())
-        d = tr.map(ev.lastPos() - ev.pos()) - tr.map(QPointF(0.0, 0.0))
-        self._resetTarget()
-        self.translateBy(x=d.x(), y=d.y())
-        self.sigRangeChangedManually.emit(self.state["mouseEnabled"])
+        pan_with(self, ev)
