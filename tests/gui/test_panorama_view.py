@@ -414,3 +414,21 @@ def test_statistics_show_the_csa_per_region_and_operator_and_export_it(qtbot, wi
     assert "CSA: all regions,icc2_1," in rel and "CSA: all regions,sem_cm2," in rel
     assert read_outlines(with_panorama)[1] == []
     assert math.isfinite(stats.reliability.icc2_1.value)
+
+
+def test_the_right_button_pans_the_panorama_and_draws_nothing(qtbot, with_panorama):
+    win = _review(qtbot, with_panorama)
+    panel = _panorama(qtbot, win)
+    (x0, x1), _ = panel.vb.viewRange()
+    right = Qt.MouseButton.RightButton
+    c = ((x0 + x1) / 2, sum(panel.vb.viewRange()[1]) / 2)
+    a = _at(panel, c)
+    b = a + QPoint(80, 0)
+    _send(panel, QEvent.Type.MouseButtonPress, a, right, right)
+    for k in range(1, 7):
+        time.sleep(0.011)
+        _send(panel, QEvent.Type.MouseMove, a + (b - a) * (k / 6), NONE, right)
+    _send(panel, QEvent.Type.MouseButtonRelease, b, right, NONE)
+    (y0, y1), _ = panel.vb.viewRange()
+    assert y1 - y0 == pytest.approx(x1 - x0, rel=0.01) and y0 < x0 - 1.0  # same zoom, moved
+    assert win.book.outlines() == []
