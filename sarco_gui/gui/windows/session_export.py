@@ -67,7 +67,6 @@ class BackgroundExport(QObject):
     def __init__(self, folder: Path, job: ExportJob, parent: QWidget, operator: str) -> None:
         super().__init__(parent)
         self.folder, self.job, self.operator = Path(folder), job, operator
-        self.out = Path(job.destination) if not isinstance(job.destination, str) else None
         self.result = None
         self.message = ""
         self.error: str | None = None
