@@ -76,9 +76,12 @@ def bench(folder: Path, t: Targets) -> None:
       f"({build_s / read_s:.2f} × reading them)", timing=True)
     poses = session_poses(data)
     t0 = time.perf_counter()
-    auto = auto_outlines(data, poses, subject)
+    auto = auto_outlines(data, poses, subject, panorama=info.panorama)
     print(f"  automatic outlines: {time.perf_counter() - t0:.2f} s "
           f"({auto.get('n_frames_analysed')} frames analysed)")
+    if auto.get("rf_border"):
+        print("  rectus femoris's border evidence (median ridge z, mm of path; found at z ≥ "
+              f"2.5 over ≥ 2 mm): {auto['rf_border']}")
     truth, _ = truth_outlines(data, subject, auto["centre_mm"], poses.z_mm)
     for name, tr in truth.items():
         a = auto["outlines"].get(name)

@@ -312,13 +312,22 @@ def frame_edge_points(T: np.ndarray, rows: int, columns: int) -> list[np.ndarray
     return [pixels_to_plane(T, np.full(25, float(c)), r) for c in outline_columns(columns)]
 
 
+RF_REGION = "rectus femoris"
+"""The region whose lower boundary is its own border, found in the compounded panorama
+between its two lines (:func:`sarco_gui.analysis.rf_border.rf_lower_curve`), not the lower
+line itself; no outline when that border is not seen."""
+
+
 def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
                   n_frames: int = AUTO_FRAMES,
                   progress: Callable[[int, int], None] | None = None,
-                  cancelled: Callable[[], bool] | None = None) -> dict:
+                  cancelled: Callable[[], bool] | None = None,
+                  panorama: Panorama | None = None) -> dict:
     """The automatic outlines of ``subject``'s regions (:data:`sarco_gui.analysis.csa.
     REGIONS`: "thigh" or "bean-curd"): {name: RegionOutline}, and the centre they were drawn
-    about. Frames that cannot be read or analysed are skipped."""
+    about. Frames that cannot be read or analysed are skipped. The rectus femoris
+    (:data:`RF_REGION`) needs the session's compounded ``panorama``: built here when not
+    given."""
     from sarco_gui.analysis.csa import REGIONS, frame_edges, outline_regions  # noqa: PLC0415
     from sarco_gui.analysis.layers import ImageError, analyse  # noqa: PLC0415
     from sarco_gui.core.tracking import pixels_to_plane  # noqa: PLC0415
@@ -361,13 +370,35 @@ def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
     lo = min(float(e[:, 1].min()) for e in edges) - 1.0
     hi = max(float(e[:, 1].max()) for e in edges) + 1.0
     outs, curves = outline_regions(regions, bounds, edges, centre, (lo, hi))
+    evidence: dict = {}
+    for name, up, low in regions:
+        if name != RF_REGION or outs.pop(name, None) is None:
+            continue
+        outline = _rf_outline(data, poses, panorama, curves[f"{up} bottom"],
+                              curves[f"{low} top"], evidence)
+        if outline is not None:
+            outs[name] = outline
     return {"centre_mm": list(centre), "outlines": outs, "curves": curves,
-            "n_frames_analysed": len(edges)}
+            "n_frames_analysed": len(edges), "rf_border": evidence}
 
 
-OUTLINE_ALGORITHM = "csa 1.0"
+def _rf_outline(data, poses, panorama, upper, lower, evidence: dict):
+    from sarco_gui.analysis.csa import region_outline  # noqa: PLC0415
+    from sarco_gui.analysis.rf_border import rf_lower_curve  # noqa: PLC0415
+
+    if panorama is None:
+        panorama = build_panorama(data.folder, data=data, poses=poses).panorama
+    g = panorama.grid
+    border = rf_lower_curve(panorama.image, panorama.coverage, g.origin_mm, g.pixel_mm,
+                            upper, lower, details=evidence)
+    return None if border is None else region_outline(RF_REGION, upper, border)
+
+
+OUTLINE_ALGORITHM = "csa 1.1"
 """The automatic outlines' version (:mod:`sarco_gui.analysis.csa` on the frames' boundaries
-by :mod:`sarco_gui.analysis.layers`); an outline proposed to a clinician carries it."""
+by :mod:`sarco_gui.analysis.layers`; the rectus femoris's own border by
+:mod:`sarco_gui.analysis.rf_border` since 1.1); an outline proposed to a clinician carries
+it."""
 
 
 def session_subject(meta: dict) -> str:
@@ -400,7 +431,8 @@ def make_panorama(folder: str | Path, *, out: str | Path | None = None,
     if outlines:
         subject = session_subject(data.meta)
         auto = auto_outlines(data, poses, subject, cancelled=cancelled,
-                             progress=step("outlining the layers", split, 1.0))
+                             progress=step("outlining the layers", split, 1.0),
+                             panorama=info.panorama)
         outs = auto["outlines"]
         info.meta.update({
             "outline_algorithm": OUTLINE_ALGORITHM, "subject": subject,
