@@ -32,6 +32,7 @@ from _panorama_truth import truth_outlines  # noqa: E402
 from _targets import Targets  # noqa: E402
 
 from sarco_gui.analysis.csa import boundary_distances  # noqa: E402
+from sarco_gui.analysis.rf_border import MIN_PATH_MM, MIN_Z  # noqa: E402
 from sarco_gui.store.catalog import open_session  # noqa: E402
 from sarco_gui.store.panorama_file import (  # noqa: E402
     auto_outlines,
@@ -81,7 +82,7 @@ def bench(folder: Path, t: Targets) -> None:
           f"({auto.get('n_frames_analysed')} frames analysed)")
     if auto.get("rf_border"):
         print("  rectus femoris's border evidence (median ridge z, mm of path; found at z ≥ "
-              f"2.5 over ≥ 2 mm): {auto['rf_border']}")
+              f"{MIN_Z} over ≥ {MIN_PATH_MM} mm): {auto['rf_border']}")
     truth, _ = truth_outlines(data, subject, auto["centre_mm"], poses.z_mm)
     for name, tr in truth.items():
         a = auto["outlines"].get(name)

@@ -49,15 +49,20 @@ SUB = 2
 """Sub-columns per angular bin: 0.125° is 0.15 mm of arc at a 70 mm radius."""
 RIDGE_SIGMAS_MM = (0.2, 0.3, 0.4)
 """The ridge filter's scales: a border echo is the pulse's length thick (~0.3 – 0.5 mm)."""
-MAX_SIDEWAYS = 3
-"""A border's step: one row (0.15 mm) down and at most this many sub-columns (0.45 mm)
-sideways: from straight down to 18° from the band's direction."""
+MAX_SIDEWAYS = 1
+"""A border's step: one row (0.15 mm) down and at most this many sub-columns (0.15 mm)
+sideways: from straight down to 45° from the band's direction. A steeper path could chase the
+speckle's own short ridges; the rectus femoris's borders are steeper than 45° until they
+flatten onto the aponeurosis (where the path cuts the corner a little)."""
 END_MM = 1.0
 """The part of a border this close to the fascia or the aponeurosis is not evidence (their
 own echoes' ridge spills over it)."""
-MIN_Z = 2.5
-"""A border's median ridge z-score along its path between the ends; the best path through
-muscle with no border in it (speckle, septa) scores under 1.5 on the twin's thigh."""
+MIN_Z = 2.0
+"""A border's median ridge z-score along its path between the ends. The best path through
+muscle with no border in it (speckle, septa, the central aponeurosis crossed) scores 1.0 –
+1.6 (the twin's thigh without an epimysium, 1.04 and 1.54; synthetic panoramas 1.1 – 1.5);
+an epimysium scores 2.2 – 3.2 (the twin's, 2.23 medially and 3.16 laterally; a synthetic
+faint border as bright as the speckle's mean, ~3)."""
 MIN_PATH_MM = 2.0
 """… over at least this much of its depth."""
 

@@ -10,7 +10,7 @@ import pytest
 from scipy.ndimage import gaussian_filter
 
 from sarco_gui.analysis.csa import BIN_DEG, BoundaryCurve, boundary_distances, region_outline
-from sarco_gui.analysis.rf_border import rf_lower_curve
+from sarco_gui.analysis.rf_border import MIN_Z, rf_lower_curve
 
 PX = 0.15
 CENTRE = (0.0, -60.0)
@@ -99,7 +99,7 @@ def test_a_band_of_muscle_with_no_border_is_not_outlined():
     up, low, _ = _curves()
     details = {}
     assert rf_lower_curve(img, cover, origin, PX, up, low, details=details) is None
-    assert details["medial"]["median_z"] < 2.5 or details["lateral"]["median_z"] < 2.5
+    assert details["medial"]["median_z"] < MIN_Z or details["lateral"]["median_z"] < MIN_Z
 
 
 def test_curves_of_other_bins_are_refused():
