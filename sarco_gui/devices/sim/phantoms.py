@@ -224,6 +224,11 @@ APONEUROSIS = Tissue("deep aponeurosis", echo=0.045, interface=0.26, speed_m_s=1
 CENTRAL_APONEUROSIS = Tissue("central aponeurosis", echo=0.035, interface=0.14,
                              speed_m_s=1660.0, atten_db_cm_mhz=1.57, youngs_kpa=1000.0,
                              specular_deg=5.0)
+# The rectus femoris's epimysium: the thin sheet of connective tissue that wraps it, a
+# hyperechoic border in a transverse image (why its outline is the standard panoramic CSA),
+# seen at any angle because it scatters (its echo), not only as a specular interface.
+EPIMYSIUM = Tissue("epimysium", echo=0.025, interface=0.1, speed_m_s=1600.0,
+                   atten_db_cm_mhz=1.3, youngs_kpa=500.0, specular_deg=5.0)
 MUSCLE_RF = Tissue("rectus femoris", echo=0.0056, interface=0.06, speed_m_s=1580.0,
                    atten_db_cm_mhz=1.1, youngs_kpa=62.2, texture="muscle", streak_deg=14.0)
 MUSCLE_VL = Tissue("vastus lateralis", echo=0.0053, interface=0.06, speed_m_s=1580.0,
@@ -471,6 +476,7 @@ THIGH_FEMUR_DEPTH_MM = 41.0  # … this deep below the skin, and its radius
 THIGH_FEMUR_RADIUS_MM = 13.0
 THIGH_FASCIA_MM = 1.0  # the fascia lata's and the deep aponeurosis's thickness
 THIGH_APONEUROSIS_MM = 1.0
+THIGH_EPIMYSIUM_MM = 0.3  # the rectus femoris's epimysium under it, between it and the vasti
 
 
 def _thigh_profiles() -> dict[str, Profile]:
@@ -527,6 +533,8 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
               Layer(MUSCLE_VM, p["fascia"], p["apo_top"], (-1e3, sc)),
               Layer(MUSCLE_VL, p["fascia"], p["apo_top"], (sc, 1e3)),
               Layer(MUSCLE_RF, p["fascia"], p["rf_bottom"], (sc - half, sc + half)),
+              Layer(EPIMYSIUM, p["rf_bottom"], p["rf_bottom"].shifted(THIGH_EPIMYSIUM_MM),
+                    (sc - half, sc + half)),
               Layer(CENTRAL_APONEUROSIS, p["central_top"], p["central_bottom"],
                     (sc - 0.6 * half, sc + 0.6 * half)),
               Layer(APONEUROSIS, p["apo_top"], p["apo_bottom"]),
@@ -537,7 +545,8 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
     down = THIGH_FEMUR_DEPTH_MM + r_f
     femur = (Ellipse(float(fx - down * nx), float(fy - down * ny), r_f, r_f), BONE)
     return Model("thigh", "parametric human mid-thigh of an older adult: skin, subcutaneous "
-                 "fat of varying thickness, fascia lata, a spindle-shaped rectus femoris with "
+                 "fat of varying thickness, fascia lata, a spindle-shaped rectus femoris in its "
+                 "epimysium with "
                  "a central aponeurosis, vastus medialis and lateralis beside it, the deep "
                  "aponeurosis, vastus intermedius on the femur; elliptical outline 164 × 132 "
                  "mm, off-centre", outline, SKIN, layers=layers, bones=(femur,),
