@@ -81,7 +81,8 @@ def bench(folder: Path, t: Targets) -> None:
     print(f"  automatic outlines: {time.perf_counter() - t0:.2f} s "
           f"({auto.get('n_frames_analysed')} frames analysed)")
     if auto.get("rf_border"):
-        print("  rectus femoris's border evidence (median ridge z, mm of path; found at z ≥ "
+        print("  rectus femoris's borders, at the lower and the higher angles (median ridge z, "
+              "mm of path; found at z ≥ "
               f"{MIN_Z} over ≥ {MIN_PATH_MM} mm): {auto['rf_border']}")
     truth, _ = truth_outlines(data, subject, auto["centre_mm"], poses.z_mm)
     for name, tr in truth.items():

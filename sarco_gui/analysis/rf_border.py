@@ -15,14 +15,15 @@ panorama, in the band between the two curves:
 2. **A ridge map**: bright thin structures of 0.2 – 0.4 mm (``skimage.filters.sato``), as a
    robust z-score over the band (its median and MAD).
 3. **The two borders as minimal paths** (``skimage.graph.MCP``) from the fascia to
-   the deep aponeurosis through a cost that is low on ridges: the medial one descending as the
-   angle grows, the lateral one rising; each step goes one row down and at most
-   :data:`MAX_SIDEWAYS` sub-columns sideways, so a path is an oblique line, not a septum or
-   the central aponeurosis running along the band.
+   the deep aponeurosis through a cost that is low on ridges: the one at the lower angles
+   descending as the angle grows, the other rising (medial and lateral on the twin's thigh,
+   where the angle grows laterally; which is which depends on the leg and the view); each
+   step goes one row down and at most :data:`MAX_SIDEWAYS` sub-columns sideways, so a path
+   is an oblique line, not a septum or the central aponeurosis running along the band.
 4. **Found, or not**: a border counts only if its ridge evidence along the path, away from
    the fascia and the aponeurosis (:data:`END_MM`), is strong (median z ≥ :data:`MIN_Z`) over
-   at least :data:`MIN_PATH_MM`, and the two borders enclose a region (the medial border's
-   top left of the lateral border's). Otherwise there is no outline: a band of muscle with no
+   at least :data:`MIN_PATH_MM`, and the two borders enclose a region (the first border's
+   top at a lower angle than the second's). Otherwise there is no outline: a band of muscle with no
    border seen in it is not guessed into a lens.
 
 The region's lower boundary is then, per angle, the shallower of the two borders (each
@@ -51,8 +52,8 @@ RIDGE_SIGMAS_MM = (0.2, 0.3, 0.4)
 """The ridge filter's scales: a border echo is the pulse's length thick (~0.3 – 0.5 mm)."""
 MAX_SIDEWAYS = 1
 """A border's step: one row (0.15 mm) down and at most this many sub-columns (0.15 mm)
-sideways: from straight down to 45° from the band's direction. A steeper path could chase the
-speckle's own short ridges; the rectus femoris's borders are steeper than 45° until they
+sideways: from straight down to 45° from the band's direction. A path let further sideways
+chases the speckle's own short ridges; the rectus femoris's borders are steeper than 45° until they
 flatten onto the aponeurosis (where the path cuts the corner a little)."""
 END_MM = 1.0
 """The part of a border this close to the fascia or the aponeurosis is not evidence (their
@@ -61,8 +62,8 @@ MIN_Z = 2.0
 """A border's median ridge z-score along its path between the ends. The best path through
 muscle with no border in it (speckle, septa, the central aponeurosis crossed) scores 1.0 –
 1.6 (the twin's thigh without an epimysium, 1.04 and 1.54; synthetic panoramas 1.1 – 1.5);
-an epimysium scores 2.2 – 3.2 (the twin's, 2.23 medially and 3.16 laterally; a synthetic
-faint border as bright as the speckle's mean, ~3)."""
+an epimysium scores 2.2 – 3.2 (the twin's, 2.23 at the lower angles (medial) and 3.16 at the
+higher; a synthetic faint border as bright as the speckle's mean, ~3)."""
 MIN_PATH_MM = 2.0
 """… over at least this much of its depth."""
 
@@ -169,14 +170,14 @@ def rf_lower_curve(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm:
     bottom_row = np.floor(gap / DU_MM).astype(int)
     inside = cov & (np.arange(n_rows)[:, None] <= bottom_row[None, :])
     z = _ridge_z(band, inside)
-    medial = _best_border(z, inside, bottom_row, descending=True)
-    lateral = _best_border(z, inside, bottom_row, descending=False)
+    first = _best_border(z, inside, bottom_row, descending=True)  # at the lower angles
+    second = _best_border(z, inside, bottom_row, descending=False)
     if details is not None:
         details.update({name: None if b is None else {"median_z": round(b.median_z, 2),
                                                       "evidence_mm": round(b.evidence_mm, 2)}
-                        for name, b in (("medial", medial), ("lateral", lateral))})
+                        for name, b in (("first", first), ("second", second))})
     seen = [b is not None and b.median_z >= MIN_Z and b.evidence_mm >= MIN_PATH_MM
-            for b in (medial, lateral)]
+            for b in (first, second)]
     if not all(seen):
         return None
     n_sub = len(sub)
@@ -195,12 +196,12 @@ def rf_lower_curve(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm:
             fill[cols > last] = 0.0
         return np.minimum(fill, gap)
 
-    dm, dl = continued(medial, True), continued(lateral, False)
-    top_m = int(np.flatnonzero(np.isfinite(medial.depth_mm))[0])
-    top_l = int(np.flatnonzero(np.isfinite(lateral.depth_mm))[-1])
-    if top_m >= top_l:
+    d1, d2 = continued(first, True), continued(second, False)
+    top_1 = int(np.flatnonzero(np.isfinite(first.depth_mm))[0])
+    top_2 = int(np.flatnonzero(np.isfinite(second.depth_mm))[-1])
+    if top_1 >= top_2:
         return None
-    depth = np.minimum(dm, dl)
+    depth = np.minimum(d1, d2)
     # back to the bins: each bin the mean of its sub-columns
     depth_bins = depth.reshape(len(ks), SUB).mean(axis=1)
     radius = np.full(len(ru), np.nan)

@@ -99,7 +99,7 @@ def test_a_band_of_muscle_with_no_border_is_not_outlined():
     up, low, _ = _curves()
     details = {}
     assert rf_lower_curve(img, cover, origin, PX, up, low, details=details) is None
-    assert details["medial"]["median_z"] < MIN_Z or details["lateral"]["median_z"] < MIN_Z
+    assert details["first"]["median_z"] < MIN_Z or details["second"]["median_z"] < MIN_Z
 
 
 def test_curves_of_other_bins_are_refused():
