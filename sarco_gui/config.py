@@ -178,6 +178,8 @@ class ScanConfig:
     contact_threshold_n: float = 0.4
     settle_tolerance_n: float = 0.15  # force within this of the set point ...
     settle_time_s: float = 0.3  # ... for this long counts as settled
+    settle_timeout_s: float = 10.0  # at contact: not settled by then is a warning, not a stop
+    point_settle_timeout_s: float = 3.0  # the same at each point of a stepwise sweep
     lift_off_mm: float = 10.0  # how far r backs off when pausing
     subject_jump_n: float = 1.5  # a force step this large within 50 ms: the subject moved
     max_path_deviation_mm: float = 6.0  # r needed by the force loop vs the fitted arc
@@ -199,7 +201,7 @@ class ScanConfig:
         _positive(self, "force_soft_limit_n", "force_hard_limit_n", "sweep_speed_deg_s",
                   "control_period_s", "watchdog_s", "serial_latency_s", "serial_stall_s",
                   "window_timeout_s", "ultrasound_watchdog_s", "retract_r_mm", "max_frame_gap_deg",
-                  "lift_off_confirm_s")
+                  "lift_off_confirm_s", "settle_timeout_s", "point_settle_timeout_s")
         if len(set(self.force_calibration_tilts_deg)) < 2:
             raise ConfigError("scan.force_calibration_tilts_deg: at least two different tilts "
                               "are needed to tell the probe's weight from the sensor's bias")

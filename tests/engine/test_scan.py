@@ -124,8 +124,10 @@ def test_the_probe_is_within_half_a_degree_of_the_true_skin_normal(full_scan):
 
 
 def test_stepwise_mode(tmp_path):
-    res = scan(tmp_path / "s", config(mode="stepwise", theta_start_deg=-20.0, theta_end_deg=0.0))
+    """The faithful twin's force quality in the paper's θ → ψ → r steps (13 points; every path
+    point of a longer stepwise sweep is visited in tests/engine/test_steps.py)."""
+    res = scan(tmp_path / "s", config(mode="stepwise", theta_start_deg=-6.0, theta_end_deg=0.0))
     s = res.summary
     assert s["state"] == "done", s["reason"]
     assert s["force"]["mean_n"] == pytest.approx(2.5, abs=0.05) and s["force"]["sd_n"] <= 0.08
-    assert s["n_frames"] > 40 and res.r_final_mm >= 179
+    assert s["n_frames"] > 12 and res.r_final_mm >= 179

@@ -16,7 +16,7 @@ def test_the_summary_lists_what_was_recorded_and_every_warning(qtbot, tmp_path):
     """A stepwise sweep whose force never settles within an impossible tolerance: a warning at
     the approach and one at every point — the summary lists them once, with their count."""
     win = _window(qtbot, tmp_path, mode="stepwise", theta_start_deg=-1.0, theta_end_deg=0.0,
-                  settle_tolerance_n=1e-4)
+                  settle_tolerance_n=1e-4, settle_timeout_s=1.0, point_settle_timeout_s=0.5)
     with qtbot.waitSignal(win.scan_finished, timeout=300_000) as sig:
         qtbot.mouseClick(win.start_btn, Qt.MouseButton.LeftButton)
     assert sig.args == ["done"]

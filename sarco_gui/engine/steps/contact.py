@@ -20,8 +20,6 @@ from sarco_gui.vocabulary import DeviceKind
 
 __all__ = ["Approach", "Sweep", "settle"]
 
-SETTLE_TIMEOUT_S = 10.0  # at contact (the stepwise sweep allows 3 s per point)
-
 
 def check_depth(ctx: StepContext, r_min_mm: float, when: str = "") -> None:
     """r below ``r_min_mm`` (past the fitted surface) without the force reached: stop r and
@@ -75,7 +73,7 @@ class Approach(Step):
             m.velocity(r=-sc.approach_speed_mm_s)
             c.period(in_contact=True)
             check_depth(ctx, r_min)
-        settle(ctx, SETTLE_TIMEOUT_S, r_min_mm=r_min)
+        settle(ctx, sc.settle_timeout_s, r_min_mm=r_min)
         return "in contact"
 
 
@@ -196,7 +194,7 @@ class Sweep(Step):
                           0.25 + 0.7 * (th - sc.theta_start_deg) / span)
             m.move(psi=path.normal_psi(float(th), m.status.r_mm))  # normal where the face is
             c.wait_motion(10, f"normal at θ = {th:.1f}°", 0.25)
-            settle(ctx, timeout_s=3.0)
+            settle(ctx, sc.point_settle_timeout_s)
             self._frames(ctx)
             self._pause_if_moved(ctx)
         m.velocity(r=0.0)
