@@ -16,11 +16,16 @@ from sarco_gui.vocabulary import State
 from tests.conftest import fast_twin
 
 
+SCAN_Z_MM = 25.0
+
+
 def _window(qtbot, tmp_path, subject: str | None = "S-test", **scan):
     """The window on the fast twin; ``subject`` pre-filled (None: the field starts empty, and
     Start asks before scanning without a pseudonym)."""
     cfg = fast_twin(Config())  # the scan's logic and the window, not the device's fidelity
-    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan))
+    # the scan plane near the linear guide's home: 1 s of travel there instead of 7.5 s
+    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan),
+                              capture=dataclasses.replace(cfg.capture, scan_z_mm=SCAN_Z_MM))
     opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"]
                           + (["--subject", subject] if subject else []))
     win = MainWindow(cfg, opts)
