@@ -104,12 +104,10 @@ class Orthanc:
     def stop(self) -> None:
         if self.proc is None or self.proc.poll() is not None:
             return
-        os.kill(self.proc.pid, signal.SIGTERM)
-        try:
-            self.proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.kill(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(timeout=10)
+        # Its storage is a throw-away folder: killed at once (a SIGTERM shutdown waits about
+        # 2.3 s for its HTTP threads, per server, idle time of the suite)
+        os.kill(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(timeout=10)
 
     # --- the REST API ------------------------------------------------------------------------
     def url(self, path: str) -> str:

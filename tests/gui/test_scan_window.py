@@ -15,7 +15,6 @@ from sarco_gui.store.summary import summarize
 from sarco_gui.vocabulary import State
 from tests.conftest import fast_twin
 
-
 SCAN_Z_MM = 25.0
 
 
