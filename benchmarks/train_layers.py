@@ -48,8 +48,24 @@ def _to_work(values: np.ndarray, box, scale: float, w: int) -> np.ndarray:
     return (v - r0 + 0.5) * scale - 0.5
 
 
+EDGE_REACHES = (6.0, 8.0, 10.0, 12.0, 14.0)  # working px
+EDGE_GRID = ([("steep", q, r) for q in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0) for r in EDGE_REACHES]
+             + [("level", f, r) for f in (0.3, 0.4, 0.5, 0.6, 0.7) for r in EDGE_REACHES])
+"""The edge rules tried (``layers._edges``): the outermost steep fall (of at least this
+fraction of the steepest) or the first fall to a level (this fraction of the way from the
+floor to the crest), within a reach; one is chosen for the bands' upper edges and one for
+their lower edges, on the training images (:func:`choose_edges`). ("steep", 1.0, 6.0) is the
+rule of layers 1.1."""
+
+
 def labelled_candidates():
-    """Per image: (name, group, candidate features, sup labels, deep labels)."""
+    """Per image: (name, group, candidate features, sup labels, deep labels, edge table).
+
+    The edge table (None where the mask's aponeuroses have no candidate or no reference) is
+    (errors, reference): for every rule of EDGE_GRID for the deep aponeurosis' upper edge
+    (rows) and every rule for the superficial one's lower edge (columns), the error of the
+    muscle thickness measured between the candidates nearest the masks' lines against the
+    mask's reference (inf: none measured); and that reference (px)."""
     out = []
     for f in dev_images():
         img = L._as_grey(np.array(Image.open(f)))
@@ -58,26 +74,85 @@ def labelled_candidates():
         C = L.candidates(img, box)
         h, w = C.work.shape
         comps = mask_components(mask)[:2]
-        labels = []
+        labels, nearest = [], []
         for comp in comps:
             t = _to_work(comp[2], box, C.scale, w)
-            row = []
+            row, dist = [], []
             for c in C.lines:
                 ok = np.isfinite(t)
                 d = np.median(np.abs(c.rows[ok] - t[ok])) if ok.sum() > 5 else np.inf
                 row.append(bool(d < max(3.0, 0.025 * h)))
+                dist.append(d)
             labels.append(row)
+            nearest.append(int(np.argmin(dist)) if any(row) else None)
         while len(labels) < 2:
             labels.append([False] * len(C.lines))
+            nearest.append(None)
+        table = None
+        ref = reference_thickness(mask)
+        if ref is not None and None not in nearest:
+            table = (_edge_table(img, box, C, nearest, ref[0]), ref[0])
         out.append((f.stem, str(img.shape), [c.features for c in C.lines], labels[0],
-                    labels[1]))
+                    labels[1], table))
     return out
+
+
+def _edge_table(img, box, C, pair, ref: float) -> np.ndarray:
+    """(deep's upper-edge rule, superficial's lower-edge rule): thickness − reference."""
+    S = L.edge_image(img, box)
+    W = img.shape[1]
+    sup_rows = L._full_rows(C.lines[pair[0]], C.scale, box, W)
+    deep_rows = L._full_rows(C.lines[pair[1]], C.scale, box, W)
+    bottoms = [L._edges(S, sup_rows, C.scale, {"top": list(g), "bottom": list(g)})[2]
+               for g in EDGE_GRID]
+    tops = [L._edges(S, deep_rows, C.scale, {"top": list(g), "bottom": list(g)})[1]
+            for g in EDGE_GRID]
+    err = np.full((len(EDGE_GRID), len(EDGE_GRID)), np.inf)
+    for a, top in enumerate(tops):
+        for b, bottom in enumerate(bottoms):
+            t = _thickness(bottom, top)
+            if t is not None:
+                err[a, b] = t - ref
+    return err
+
+
+def _thickness(bottom: np.ndarray, top: np.ndarray) -> float | None:
+    """The muscle thickness ``layers._measure`` reports between these inner edges: the median
+    over the central third of where both are found."""
+    both = np.flatnonzero(np.isfinite(bottom) & np.isfinite(top))
+    if both.size == 0:
+        return None
+    lo, hi = both.min(), both.max()
+    third = (hi - lo + 1) / 3
+    cols = both[(both >= lo + third) & (both <= hi - third)]
+    if cols.size == 0:
+        return None
+    t = float(np.median(top[cols] - bottom[cols]))
+    return t if t > 0 else None
+
+
+def within_tolerance(err: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """The issue's pass: |auto − reference| ≤ max(5 px, 3 % of the reference)."""
+    return np.abs(err) <= np.maximum(5.0, 0.03 * ref)
+
+
+def choose_edges(data, idx) -> dict:
+    """The edge rules (deep's upper edge, superficial's lower edge) under which the most of
+    the images ``idx`` measure within tolerance between their labelled aponeuroses (ties: the
+    smaller mean |error|, each capped at 20 px)."""
+    tables = [data[k][5][0] for k in idx if data[k][5] is not None]
+    refs = [data[k][5][1] for k in idx if data[k][5] is not None]
+    passes = sum(within_tolerance(t, r) for t, r in zip(tables, refs, strict=True))
+    cost = sum(np.minimum(np.abs(t), 20.0) for t in tables) / max(len(tables), 1)
+    key = passes - cost / 21.0  # cost < 20/21 < 1: a tie-break only
+    a, b = np.unravel_index(int(np.argmax(key)), key.shape)
+    return {"top": list(EDGE_GRID[a]), "bottom": list(EDGE_GRID[b])}
 
 
 def _sup_xy(data, idx):
     X, y, who = [], [], []
     for k in idx:
-        _, _, feats, sup, _ = data[k]
+        _, _, feats, sup, _, _ = data[k]
         for f, s in zip(feats, sup, strict=True):
             X.append(L.sup_features(f))
             y.append(s)
@@ -88,7 +163,7 @@ def _sup_xy(data, idx):
 def _deep_xy(data, idx):
     X, y, who = [], [], []
     for k in idx:
-        _, _, feats, sup, deep = data[k]
+        _, _, feats, sup, deep, _ = data[k]
         for i, s in enumerate(sup):
             if not s:
                 continue
@@ -123,14 +198,15 @@ def export(model) -> dict:
 
 def train(data, idx) -> dict:
     return {"superficial": export(_fit(*_sup_xy(data, idx)[:2])),
-            "deep": export(_fit(*_deep_xy(data, idx)[:2]))}
+            "deep": export(_fit(*_deep_xy(data, idx)[:2])),
+            "edges": choose_edges(data, idx)}
 
 
 def score(data, idx, model) -> dict[int, tuple[bool, bool]]:
     """Per image: (superficial right, both right) when the model picks."""
     out = {}
     for k in idx:
-        _, _, feats, sup, deep = data[k]
+        _, _, feats, sup, deep, _ = data[k]
         i, j, _, _ = L.pick_pair(feats, model)
         out[k] = (i is not None and sup[i], i is not None and j is not None and sup[i]
                   and deep[j])
@@ -181,6 +257,10 @@ def main(argv=None) -> int:
     cross_validate(data)
     if not args.cv_only:
         model = train(data, list(range(len(data))))
+        # the scanner-frame path's deep classifier is kept as it was shipped (layers 1.1):
+        # its picks on the project's own frames are checked on the twin, not on this set
+        shipped = json.loads(L.MODEL_PATH.read_text())
+        model["scan_deep"] = shipped.get("scan_deep", shipped["deep"])
         model["features"] = {"superficial": L.SUP_FEATURES, "deep": L.DEEP_FEATURES}
         model["trained_on"] = "dltrack-apo dev set, 192 images (benchmarks/train_layers.py)"
         L.MODEL_PATH.write_text(json.dumps(model, separators=(",", ":")) + "\n")

@@ -48,7 +48,9 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.1"  # 1.1: the skin line kept over the whole contact (its echo judged against
+ALGORITHM = "layers 1.2"  # 1.2 (images of any scanner; the scanner's own frames unchanged): the
+# region's rows not cut off at dark tissue, band edges by the rule chosen on the dev set (the
+# model's "edges"). 1.1: the skin line kept over the whole contact (its echo judged against
 # the tissue below it only); 1.0 trimmed it where the face and the skin beside it are bright
 OPERATOR = f"auto ({ALGORITHM})"
 """The operator name the algorithm's measurements carry in a measurement book."""
@@ -202,7 +204,8 @@ def analyse(image, spacing_mm=None, column: float | None = None, *,
         classified = _classify_scan_frame(cands, box, spacing, model, bone=not phantom)
     else:
         classified = _classify(cands, model)
-    return _measure(img, box, classified, spacing, column, scan=scan, phantom=phantom)
+    return _measure(img, box, classified, spacing, column, scan=scan, phantom=phantom,
+                    edge_rule=None if scan else (model or load_model()).get("edges"))
 
 
 # --- the image ------------------------------------------------------------------------------
@@ -263,7 +266,7 @@ def content_box(img: np.ndarray) -> tuple[int, int, int, int] | None:
     c0, c1 = _longest_run_where(tex.mean(0) > TEXTURE_FRACTION)
     if c1 - c0 < MIN_SIZE / step:
         return None
-    r0, r1 = _longest_run_where(tex[:, c0:c1].mean(1) > TEXTURE_FRACTION)
+    r0, r1 = _hysteresis_run(tex[:, c0:c1].mean(1))
     if r1 - r0 < MIN_SIZE / step:
         return None
     c0, c1 = _longest_run_where(tex[r0:r1].mean(0) > TEXTURE_FRACTION)
@@ -272,6 +275,26 @@ def content_box(img: np.ndarray) -> tuple[int, int, int, int] | None:
     if box[1] - box[0] < MIN_SIZE or box[3] - box[2] < MIN_SIZE:
         return None
     return tuple(int(v) for v in box)
+
+
+def _hysteresis_run(fraction: np.ndarray) -> tuple[int, int]:
+    """[start, stop) of the rows of the region: the run of rows where the textured fraction
+    stays above TEXTURE_LOW that holds the most rows above TEXTURE_FRACTION. Dark tissue
+    (subcutaneous fat, an anechoic layer) is textured in fewer rows than speckle but is not
+    a margin: it does not cut off the lines above it; a scanner's flat margin (fraction 0)
+    does."""
+    high = fraction > TEXTURE_FRACTION
+    d = np.diff(np.concatenate([[0], (fraction > TEXTURE_LOW).astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    if starts.size == 0:
+        return 0, 0
+    counts = [int(high[a:b].sum()) for a, b in zip(starts, stops, strict=True)]
+    k = int(np.argmax(counts))
+    if counts[k] == 0:
+        return 0, 0
+    # the run's ends trimmed to its first and last row above TEXTURE_FRACTION
+    inside = np.flatnonzero(high[starts[k]:stops[k]]) + starts[k]
+    return int(inside[0]), int(inside[-1] + 1)
 
 
 def _longest_run_where(b: np.ndarray) -> tuple[int, int]:
@@ -285,6 +308,7 @@ def _longest_run_where(b: np.ndarray) -> tuple[int, int]:
 
 
 TEXTURE_FRACTION = 0.5  # of a column's (row's) pixels are textured where the image is
+TEXTURE_LOW = 0.15  # rows above this fraction join the region's rows when they link them
 DARK_GREY = 2.0  # below this mean grey a region is the scanner's black, not tissue
 TEXTURE_SD = 3.0  # grey levels: a scanner's margins are flat; tissue speckle is not
 
@@ -644,7 +668,11 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
     below = [j for j in range(sup + 1, last) if usable[j]]
     if below:
         mdl = model or load_model()
-        pd = _ensemble(mdl["deep"], [deep_features(feats, sup, j) for j in below])
+        # the scanner's frames keep their own deep classifier (the model's "scan_deep", that
+        # of layers 1.1) when the model has one: retraining for other scanners' images does
+        # not change what is picked on ours
+        pd = _ensemble(mdl.get("scan_deep", mdl["deep"]),
+                       [deep_features(feats, sup, j) for j in below])
         j = below[int(np.argmax(pd))]
         if pd.max() >= MIN_PROBABILITY:
             kinds[j] = "deep aponeurosis"
@@ -727,9 +755,7 @@ def speckle_grain_px(region: np.ndarray) -> float:
     return float(2.0 * lag)
 
 
-EDGE_REACH = 6.0  # working px: how far from its crest a band's edge is looked for
 EDGE_LATERAL = 4.0  # the edges' image is smoothed this many times more along the rows
-EDGE_LEVEL = 0.5  # a band without a fall this deep (of crest − floor) has no edge
 SKIN_DEPTH = 0.06  # of the region's height: a line this close to the probe face is the skin
 SKIN_GAP = 0.04  # … when the superficial aponeurosis lies at least this far below it
 
@@ -812,41 +838,73 @@ def _band_profiles(S, crest, scale, reach, other=None) -> _BandProfiles | None:
                          np.where(valid, other[at], np.nan), k, n, prof[n, k], mid, search)
 
 
-def _edges(S: np.ndarray, crest: np.ndarray, scale: float
+def _edges(S: np.ndarray, crest: np.ndarray, scale: float, rule: dict | None = None
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Refined crest, upper and lower edges of a band, per column (rows)."""
+    """Refined crest, upper and lower edges of a band, per column (rows).
+
+    ``rule``: ``{"top": [kind, parameter, reach], "bottom": [...]}`` (the model's
+    ``"edges"``, chosen on the training images by ``benchmarks/train_layers.py``; None:
+    EDGE_RULE). On each side the grey profile is followed from the crest out to ``reach``
+    working px; the floor is its darkest grey there, and a band whose grey does not fall
+    halfway to it has no edge on that side. The edge is then
+
+    - ``"level"``: where the profile first falls to ``floor + parameter × (crest − floor)``
+      (linear interpolation between the samples either side of that level);
+    - ``"steep"``: the outermost step before the floor whose fall is at least ``parameter``
+      of the steepest one's (1: the steepest fall; less: a band of two layers is taken
+      whole), to a fraction of a pixel by the parabola through that step and its
+      neighbours."""
+    rule = rule or EDGE_RULE
     H, W = S.shape
-    reach = max(4, int(round(EDGE_REACH / scale)))  # the band's half-width can reach this far
     top, bot, ref = np.full(W, np.nan), np.full(W, np.nan), np.full(W, np.nan)
-    bp = _band_profiles(S, crest, scale, reach)
+    reaches = {k: max(4, int(round(float(rule[k][2]) / scale))) for k in ("top", "bottom")}
+    bp = _band_profiles(S, crest, scale, max(reaches.values()))
     if bp is None:
         return ref, top, bot
     cols, rows, prof, k, n, peak = bp.cols, bp.rows, bp.prof, bp.k, bp.n, bp.peak
     ref[cols] = rows[n, k] + _parabola(prof, n, k)
-    for side, out in ((+1, bot), (-1, top)):
-        # grey beyond the crest on this side, out to the reach
-        idx = k[:, None] + side * np.arange(1, reach + 1)[None, :]
-        idx = np.clip(idx, 0, prof.shape[1] - 1)
-        beyond = prof[n[:, None], idx]
+    for side, out, key in ((+1, bot, "bottom"), (-1, top, "top")):
+        kind, param, reach = rule[key][0], float(rule[key][1]), reaches[key]
+        # grey from the crest (sample 0) out to the reach on this side
+        idx = k[:, None] + side * np.arange(0, reach + 1)[None, :]
+        inside = (idx >= 0) & (idx < prof.shape[1])
+        beyond = np.where(inside, prof[n[:, None], np.clip(idx, 0, prof.shape[1] - 1)], np.nan)
         finite = np.isfinite(beyond)
         lowest = np.argmin(np.where(finite, beyond, np.inf), axis=1)
         floor = beyond[n, lowest]
-        # an edge needs the band to stand out: its grey falls at least halfway to the floor
-        fell = (beyond <= (floor + EDGE_LEVEL * (peak - floor))[:, None]).any(axis=1)
+        fell = (finite & (beyond <= (floor + 0.5 * (peak - floor))[:, None])).any(axis=1)
         hit = fell & np.isfinite(floor) & (peak - floor > 1.0)
-        # the edge: the steepest fall from the crest on this side, before the floor; to a
-        # fraction of a pixel by the parabola through that step and its neighbours
-        d = np.diff(np.concatenate([peak[:, None], beyond], axis=1), axis=1)
-        d = np.where(np.isfinite(d), d, 0.0)
-        g = np.argmin(np.where(np.arange(reach)[None, :] <= lowest[:, None], d, np.inf), axis=1)
-        lo = d[n, np.maximum(g - 1, 0)]
-        hi = d[n, np.minimum(g + 1, reach - 1)]
-        den = lo - 2 * d[n, g] + hi
-        frac = np.where((g > 0) & (den > 1e-9), 0.5 * (lo - hi) / np.where(den > 1e-9, den, 1.0),
-                        0.0)
-        pos = rows[n, k] + side * (g + 0.5 + np.clip(frac, -0.5, 0.5))
+        if kind == "level":
+            level = floor + param * (peak - floor)
+            below = finite & (beyond <= level[:, None])
+            j = np.argmax(below, axis=1)  # the first sample at or below the level
+            g0 = beyond[n, np.maximum(j - 1, 0)]
+            step = g0 - beyond[n, j]
+            frac = np.where((j > 0) & (step > 1e-9),
+                            (g0 - level) / np.where(step > 1e-9, step, 1.0), 0.0)
+            pos = rows[n, k] + side * (np.maximum(j - 1, 0) + np.clip(frac, 0.0, 1.0))
+        else:
+            d = np.diff(beyond, axis=1)  # step g: from sample g to g + 1
+            d = np.where(np.isfinite(d), d, 0.0)
+            before = np.arange(reach)[None, :] < lowest[:, None]
+            dm = np.where(before, d, np.inf)
+            steepest = dm.min(axis=1)
+            steep = before & (d < 0) & (d <= param * steepest[:, None])
+            g = np.where(steep.any(axis=1), reach - 1 - np.argmax(steep[:, ::-1], axis=1),
+                         np.argmin(dm, axis=1))
+            lo = d[n, np.maximum(g - 1, 0)]
+            hi = d[n, np.minimum(g + 1, reach - 1)]
+            den = lo - 2 * d[n, g] + hi
+            frac = np.where((g > 0) & (den > 1e-9),
+                            0.5 * (lo - hi) / np.where(den > 1e-9, den, 1.0), 0.0)
+            pos = rows[n, k] + side * (g + 0.5 + np.clip(frac, -0.5, 0.5))
         out[cols[hit]] = pos[hit]
     return ref, top, bot
+
+
+EDGE_RULE = {"top": ["steep", 1.0, 6.0], "bottom": ["steep", 1.0, 6.0]}
+"""The edge rule when the model carries none: the steepest fall within 6 working px (the
+rule of ``layers 1.1``). The shipped model carries the rule chosen on the dev set."""
 
 
 BAND_REACH_MM = 4.0
@@ -1067,15 +1125,15 @@ def _blur(a: np.ndarray, sigma_rows: float, sigma_cols: float) -> np.ndarray:
 
 
 def _measure(img, box, classified, spacing, column, scan: bool = False,
-             phantom: bool = False) -> Analysis:
+             phantom: bool = False, edge_rule: dict | None = None) -> Analysis:
     """Edges, thicknesses and echo intensity of the classified lines. ``scan``: one of the
-    scanner's own frames, with its spacing (edges at the echoes, on the envelope)."""
+    scanner's own frames, with its spacing (edges at the echoes, on the envelope); else
+    edges by ``edge_rule`` (:func:`_edges`)."""
     H, W = img.shape
     r0, r1, c0, c1 = box
     scale = work_scale(box)
     sig_ax = max(1.0, 0.6 / scale)
-    S = np.full_like(img, np.nan)
-    S[r0:r1, c0:c1] = _blur(img[r0:r1, c0:c1], sig_ax, EDGE_LATERAL * sig_ax)
+    S = edge_image(img, box)
     lines = []
     reach = None
     pulse = None
@@ -1100,7 +1158,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
         else:
-            crest, top, bot = _edges(S, rows, scale)
+            crest, top, bot = _edges(S, rows, scale, edge_rule)
         lines.append(Line(kind, crest, top, bot, float(c.features.get("strength", 0.0)),
                           float(c.features.get("coverage", 0.0))))
     if phantom:
@@ -1126,6 +1184,16 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             inside = (rr > a[ok][None, :]) & (rr < b[ok][None, :])
             echo = float(img[:, cols[ok]][inside].mean())
     return Analysis((H, W), box, tuple(lines), muscle, fat, echo, spacing)
+
+
+def edge_image(img: np.ndarray, box) -> np.ndarray:
+    """The image the edges are placed on: the region smoothed (σ 0.6 working px across the
+    rows, EDGE_LATERAL times that along them), NaN outside it."""
+    r0, r1, c0, c1 = box
+    sig_ax = max(1.0, 0.6 / work_scale(box))
+    S = np.full_like(img, np.nan)
+    S[r0:r1, c0:c1] = _blur(img[r0:r1, c0:c1], sig_ax, EDGE_LATERAL * sig_ax)
+    return S
 
 
 def _columns(sup, deep, box, column):
