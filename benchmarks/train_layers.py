@@ -11,7 +11,12 @@ ensembles (scikit-learn, needed here only, not at run time) are trained: one sco
 candidate as the superficial aponeurosis; one scores each candidate below a chosen superficial
 one as its deep aponeurosis, with the pair's relations as features. The trees are written as
 plain arrays to ``sarco_gui/analysis/layers_model.json`` and evaluated with numpy at run time
-(``sarco_gui.analysis.layers``), so no pickled object crosses library versions.
+(``sarco_gui.analysis.layers``), so no pickled object crosses library versions. The model also
+carries the edge rule (``"edges"``: one of EDGE_GRID for the bands' upper edges, one for their
+lower edges), chosen on the same training images as the trees (:func:`choose_edges`), so a
+cross-validated model has chosen it without its held-out images; and the scanner-frame path's
+deep classifier (``"scan_deep"``), copied unchanged from the model it replaces (that of
+layers 1.1): its picks on the project's own frames are judged on the twin, not here.
 
 Cross-validation, both printed: **leave one scanner out** (the images are grouped by their
 size, which is the scanner's export format; a model trained on the other groups is scored on

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from sarco_gui.analysis import layers
 from sarco_gui.analysis.layers import OPERATOR, ImageError, analyse, site_lines
 from sarco_gui.analysis.reference import mask_components, reference_thickness
 
@@ -28,7 +29,8 @@ def test_the_bundled_real_images_are_there():
 
 def test_muscle_thickness_on_real_images_matches_the_masks():
     """max(5 px, 3 %) of the mask-derived inner-edge distance, as the issue's target; the
-    whole dev set passes 82 % with the shipped model (in-sample), these 10 of 11."""
+    whole dev set passes 88 % with the shipped model (in-sample; 80 % 5-fold), these at least
+    9 of 11."""
     passed = []
     for path in REAL:
         img, mask = _real(path)
@@ -147,3 +149,38 @@ def test_site_lines_are_vertical_segments_between_the_inner_edges():
     assert rf.p1_px[1] == pytest.approx(a.muscle.upper_px, abs=1.5)
     assert "vastus intermedius" not in sites  # no intermediate aponeurosis: not guessed
     assert OPERATOR.startswith("auto (")
+
+
+def test_dark_rows_between_textured_ones_stay_in_the_region_but_a_flat_margin_cuts_it():
+    """Dark tissue (fat) is textured in fewer rows than speckle: it links the rows above and
+    below; a scanner's flat margin (no texture) does not."""
+    f = np.array([0, 0, 0.9, 0.9, 0.3, 0.2, 0.9, 0.9, 0.9, 0.05, 0.9, 0])
+    assert layers._hysteresis_run(f) == (2, 9)
+    assert layers._hysteresis_run(np.array([0.9, 0.9, 0.0, 0.9, 0.9, 0.9])) == (3, 6)
+    assert layers._hysteresis_run(np.zeros(5)) == (0, 0)
+
+
+def test_the_model_carries_its_edge_rule_and_the_scanner_frames_keep_their_classifier():
+    m = layers.load_model()
+    for side in ("top", "bottom"):
+        kind, param, reach = m["edges"][side]
+        assert kind in ("steep", "level") and 0 < param <= 1 and reach > 0
+    # the scanner-frame path's deep classifier reads the first 35 pair numbers only
+    assert len(m["scan_deep"]["trees"]) > 0
+    assert max(max(t["feature"]) for t in m["scan_deep"]["trees"]) < 35
+
+
+def test_the_edge_rules_place_a_band_s_edges_where_its_grey_falls():
+    """A bright band of rows 60–67 (a blurred step profile): every rule puts its edges at
+    the band's sides, within a pixel."""
+    img = np.full((200, 120), 30.0)
+    img[60:68] = 200.0
+    from scipy.ndimage import gaussian_filter1d
+
+    S = gaussian_filter1d(img, 1.0, axis=0)
+    crest = np.full(120, 63.5)
+    for rule in (layers.EDGE_RULE, layers.load_model()["edges"],
+                 {"top": ["level", 0.5, 6.0], "bottom": ["steep", 0.8, 8.0]}):
+        _, top, bot = layers._edges(S, crest, 0.5, rule)
+        assert abs(np.nanmedian(top) - 59.5) <= 1.0, rule
+        assert abs(np.nanmedian(bot) - 67.5) <= 1.0, rule
