@@ -37,6 +37,7 @@ class GuiOptions:
     operator: str | None = None
     phantom: str | None = None  # the simulated subject (None: the configured one)
     self_test: bool = False  # check the installation on the twins and exit (gui/selftest.py)
+    redraw_ms: int = 25  # the live panels' redraw tick (a third of them per tick)
 
 
 def resolve_sessions_dir(options: GuiOptions, saved: Path | None) -> Path:
@@ -74,6 +75,10 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
                    help="simulated time: real time × N (default 1), or max")
     p.add_argument("--phantom", default=None, metavar="NAME",
                    help="simulated phantom: bean-curd (default), piggy-bank or thigh")
+    p.add_argument("--redraw-ms", type=int, default=25, metavar="MS",
+                   help="the scanning window's redraw tick (default 25 ms: each live panel "
+                   "about 13 times a second); a longer one spares a slow PC or a remote "
+                   "desktop (10 - 1000 ms)")
     p.add_argument("--self-test", action="store_true",
                    help="check this installation and exit: every simulated device opened "
                    "through its transport, a short scan without a display, its session read "
@@ -87,10 +92,12 @@ def parse_gui_args(argv: list[str] | None = None) -> GuiOptions:
         speed = parse_speed(a.speed)
     except ValueError as exc:
         p.error(f"--speed: {exc}")
+    if not 10 <= a.redraw_ms <= 1000:
+        p.error(f"--redraw-ms: must be between 10 and 1000 ms, got {a.redraw_ms}")
     if a.phantom is not None and a.phantom not in MODELS:
         p.error(f"--phantom: unknown phantom {a.phantom!r}: choose one of {', '.join(MODELS)}")
     return GuiOptions(sim=a.sim, sessions_dir=a.sessions_dir, config=a.config,
                       screenshot=a.screenshot, autostart=a.autostart,
                       quit_when_done=a.quit_when_done, speed=speed, settings=a.settings,
                       review=a.review, subject=a.subject, operator=a.operator,
-                      phantom=a.phantom, self_test=a.self_test)
+                      phantom=a.phantom, self_test=a.self_test, redraw_ms=a.redraw_ms)

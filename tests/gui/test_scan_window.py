@@ -16,6 +16,9 @@ from sarco_gui.vocabulary import State
 from tests.conftest import fast_twin
 
 SCAN_Z_MM = 25.0
+# The panels redrawn 4 times less often than live (each at about 3 Hz): the GUI process's
+# redraws were most of a GUI scan test's CPU time; tests that read a panel redraw it first
+REDRAW_MS = "100"
 
 
 def _window(qtbot, tmp_path, subject: str | None = "S-test", **scan):
@@ -25,7 +28,8 @@ def _window(qtbot, tmp_path, subject: str | None = "S-test", **scan):
     # the scan plane near the linear guide's home: 1 s of travel there instead of 7.5 s
     cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, **scan),
                               capture=dataclasses.replace(cfg.capture, scan_z_mm=SCAN_Z_MM))
-    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max"]
+    opts = parse_gui_args(["--sessions-dir", str(tmp_path), "--speed", "max",
+                           "--redraw-ms", REDRAW_MS]
                           + (["--subject", subject] if subject else []))
     win = MainWindow(cfg, opts)
     qtbot.addWidget(win)

@@ -146,7 +146,7 @@ class MainWindow(QMainWindow):
         self._menus()
         self._timer = QTimer(self)
         self._timer.timeout.connect(self.redraw)
-        self._timer.start(25)
+        self._timer.start(options.redraw_ms)
         self._alive = QTimer(self)  # tells the scan process that this window still answers
         self._alive.timeout.connect(self._heartbeat)
         self._alive.start(HEARTBEAT_MS)
@@ -494,9 +494,10 @@ class MainWindow(QMainWindow):
 
     # --- the redraw timer ---------------------------------------------------------------------
     def redraw(self) -> None:
-        """The 40 Hz timer, one group of panels per tick (each at about 13 Hz): the telemetry
-        plots, then the 2D views and labels, then the 3D view. No single repaint draws them
-        all, so the window never stops answering for the sum of their paints."""
+        """The redraw timer (every ``--redraw-ms``, 25 ms: 40 Hz), one group of panels per tick
+        (each at about 13 Hz by default): the telemetry plots, then the 2D views and labels,
+        then the 3D view. No single repaint draws them all, so the window never stops
+        answering for the sum of their paints."""
         self._phase = (self._phase + 1) % 3
         (self._redraw_plots, self._redraw_views, self._redraw_3d)[self._phase]()
 
