@@ -232,8 +232,6 @@ MUSCLE_VM = Tissue("vastus medialis", echo=0.0053, interface=0.06, speed_m_s=158
                    atten_db_cm_mhz=1.1, youngs_kpa=62.2, texture="muscle", streak_deg=20.0)
 MUSCLE_VI = Tissue("vastus intermedius", echo=0.005, interface=0.06, speed_m_s=1580.0,
                    atten_db_cm_mhz=1.1, youngs_kpa=62.2, texture="muscle", streak_deg=-8.0)
-MUSCLE_DEEP = Tissue("deep muscle", echo=0.005, interface=0.04, speed_m_s=1580.0,
-                     atten_db_cm_mhz=1.1, youngs_kpa=62.2, texture="muscle", streak_deg=10.0)
 BONE = Tissue("femur", echo=0.08, interface=0.9, k_n_per_mm15=50.0, speed_m_s=3200.0,
               atten_db_cm_mhz=15.0, youngs_kpa=math.inf, specular_deg=25.0)
 # The piggy bank: a 2 mm shell of a hard plastic (ABS-like: 16 dB/cm at 1 MHz; its speed of
@@ -322,12 +320,16 @@ class Layer:
     normal), each a constant or a :class:`Profile` of the position ``s`` along the skin, over
     ``s_range_mm`` (None: all of it). Layers later in a model's list are painted over
     earlier ones, so a muscle of limited extent (a spindle) lies over the layer it sits in.
-    The renderer expects each edge to be crossed once by an A-line."""
+    The renderer expects each edge to be crossed once by an A-line, downward, unless
+    ``steep``: an edge as steep as the A-lines (a septum beside a bone), which a line may
+    cross from either side — the line's first stay in the layer is then painted, whichever
+    edge it enters and leaves by."""
 
     tissue: Tissue
     top_mm: float | Profile
     bottom_mm: float | Profile
     s_range_mm: tuple[float, float] | None = None
+    steep: bool = False
 
     def top(self, s) -> np.ndarray:
         return _depth(self.top_mm, s)
@@ -471,6 +473,8 @@ THIGH_FEMUR_DEPTH_MM = 41.0  # … this deep below the skin, and its radius
 THIGH_FEMUR_RADIUS_MM = 13.0
 THIGH_FASCIA_MM = 1.0  # the fascia lata's and the deep aponeurosis's thickness
 THIGH_APONEUROSIS_MM = 1.0
+THIGH_VI_BEYOND_MM = 3.0  # the vastus intermedius's border meets the deep aponeurosis this far
+# beside the femur's side (see _thigh)
 
 
 def _thigh_profiles() -> dict[str, Profile]:
@@ -511,8 +515,58 @@ def _thigh_profiles() -> dict[str, Profile]:
     p["central_bottom"] = p["central_top"].shifted(0.6)
     p["apo_top"] = Profile.of(lambda s: skin(s) + fat(s) + fascia + gap(s), step=0.25)
     p["apo_bottom"] = p["apo_top"].shifted(THIGH_APONEUROSIS_MM)
-    p["vi_bottom"] = p["apo_bottom"].shifted(30.0)
     return p
+
+
+def _vi_profiles(outline: Ellipse, apo_bottom: Profile, femur: Ellipse, s_top: float
+                 ) -> tuple[Profile, Profile, tuple[float, float]]:
+    """The vastus intermedius's edges (see _thigh): its top, the deep aponeurosis or, beside
+    the bone, the septum that bounds it; its bottom, where the skin's normal leaves the femur
+    (the bone, painted over it, ends it at its surface); and its range of s: the normals
+    through the femur's two sides.
+
+    The femur's sides are its widest points across the thigh's anteroposterior axis (the
+    skin's normal over the femur's top, ``s_top``); each septum runs from a side straight up
+    to the deep aponeurosis, which it meets THIGH_VI_BEYOND_MM beside that axis' line
+    through the side."""
+    fx, fy, ux, uy = outline.surface_point(s_top)
+    ux, uy = float(ux), float(uy)  # the anteroposterior axis, toward the skin
+    vx, vy = uy, -ux  # across it, toward +s
+    c = np.array([femur.cx, femur.cy])
+    s = np.arange(-120.0, 120.0 + 0.125, 0.25)
+    x, y, nx, ny = outline.surface_point(s)
+    top = apo_bottom(s).copy()
+    ends = []
+    for side in (-1.0, 1.0):
+        P = c + side * femur.a * np.array([vx, vy])
+        lo_t, hi_t = 0.0, 80.0  # Q = P + t u + side·beyond v on the aponeurosis' underside
+        for _ in range(60):
+            tq = 0.5 * (lo_t + hi_t)
+            Q = P + tq * np.array([ux, uy]) + side * THIGH_VI_BEYOND_MM * np.array([vx, vy])
+            qs, qn = outline.surface_coords(Q[0], Q[1])
+            lo_t, hi_t = (tq, hi_t) if qn > float(apo_bottom(qs)) else (lo_t, tq)
+        # each normal (x, y) − n (nx, ny) against the segment P + λ (Q − P), λ ∈ [0, 1]
+        d = Q - P
+        den = -nx * d[1] + ny * d[0]
+        rx, ry = P[0] - x, P[1] - y
+        with np.errstate(divide="ignore", invalid="ignore"):
+            n_at = (rx * d[1] - ry * d[0]) / den  # depth along the normal
+            lam = (nx * ry - ny * rx) / den
+        # (its line continued below the side too: the top stays continuous across the end of
+        # the range, which an A-line's knots straddle)
+        hit = (lam >= -1.0) & (lam <= 1.0) & np.isfinite(n_at)
+        top = np.where(hit, np.maximum(top, n_at), top)
+        ends.append(float(outline.surface_coords(P[0], P[1])[0]))
+    inside = (s >= ends[0]) & (s <= ends[1])
+    far = femur.ray_hit(x, y, -nx, -ny)  # the near side; the far one is 2 r beyond the chord's
+    # middle: where it leaves the bone
+    mid = (c[0] - x) * -nx + (c[1] - y) * -ny
+    exit_ = np.where(np.isfinite(far), 2.0 * mid - far, np.nan)
+    bottom = np.where(inside & np.isfinite(exit_), exit_, top)
+    # beyond the range the edges only need to be finite and in order
+    top_p = Profile(tuple(float(v) for v in s), tuple(float(v) for v in top))
+    bot_p = Profile(tuple(float(v) for v in s), tuple(float(v) for v in np.maximum(bottom, top)))
+    return top_p, bot_p, (ends[0], ends[1])
 
 
 def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
@@ -522,6 +576,23 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
     outline = Ellipse(cx, cy, a, b, rotation_deg=rot)
     p = _thigh_profiles()
     sc, half = THIGH_RF_CENTRE_MM, THIGH_RF_HALF_MM
+    fx, fy, nx, ny = outline.surface_point(THIGH_FEMUR_S_MM)
+    r_f = THIGH_FEMUR_RADIUS_MM
+    down = THIGH_FEMUR_DEPTH_MM + r_f
+    femur = (Ellipse(float(fx - down * nx), float(fy - down * ny), r_f, r_f), BONE)
+    # The vastus intermedius arises from the anterior and lateral surfaces of the femoral
+    # shaft and lies on it, under the rectus femoris; the vastus lateralis and medialis wrap
+    # round it and lie on each side of it, deep to the aponeurosis, the medial surface of the
+    # shaft being covered by the vastus medialis (Gray's Anatomy, 41st ed., Standring 2016:
+    # the anterior compartment of the thigh). So the VI here lies on the femur: its deep border is the bone's
+    # surface (the femur, painted over it, ends it wherever a line meets the bone), and
+    # beside each side of the bone it ends in an intermuscular septum against the vastus
+    # lateralis / medialis, rising from the bone's side to the deep aponeurosis — muscle
+    # against muscle, a faint interface, steep to the beam (the anisotropy leaves little of
+    # its echo).
+    vi_top, vi_bottom, vi_range = _vi_profiles(outline, p["apo_bottom"], femur[0],
+                                               THIGH_FEMUR_S_MM)
+    sf = THIGH_FEMUR_S_MM
     layers = (Layer(SKIN, 0.0, p["skin"]), Layer(FAT, p["skin"], p["fat"]),
               Layer(FASCIA, p["fat"], p["fascia"]),
               Layer(MUSCLE_VM, p["fascia"], p["apo_top"], (-1e3, sc)),
@@ -530,12 +601,11 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
               Layer(CENTRAL_APONEUROSIS, p["central_top"], p["central_bottom"],
                     (sc - 0.6 * half, sc + 0.6 * half)),
               Layer(APONEUROSIS, p["apo_top"], p["apo_bottom"]),
-              Layer(MUSCLE_VI, p["apo_bottom"], p["vi_bottom"]),
-              Layer(MUSCLE_DEEP, p["vi_bottom"], 500.0))
-    fx, fy, nx, ny = outline.surface_point(THIGH_FEMUR_S_MM)
-    r_f = THIGH_FEMUR_RADIUS_MM
-    down = THIGH_FEMUR_DEPTH_MM + r_f
-    femur = (Ellipse(float(fx - down * nx), float(fy - down * ny), r_f, r_f), BONE)
+              # deep to the aponeurosis: the vastus medialis and lateralis beside the femur …
+              Layer(MUSCLE_VM, p["apo_bottom"], 500.0, (-1e3, sf)),
+              Layer(MUSCLE_VL, p["apo_bottom"], 500.0, (sf, 1e3)),
+              # … and the vastus intermedius on it
+              Layer(MUSCLE_VI, vi_top, vi_bottom, vi_range, steep=True))
     return Model("thigh", "parametric human mid-thigh of an older adult: skin, subcutaneous "
                  "fat of varying thickness, fascia lata, a spindle-shaped rectus femoris with "
                  "a central aponeurosis, vastus medialis and lateralis beside it, the deep "

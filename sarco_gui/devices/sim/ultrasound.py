@@ -433,28 +433,9 @@ def _paint(model: Model, layers: list[Layer], n_tissues: int, s_k, n_k, sx, sy, 
     h = _KNOT * _STEP
     starts, ends, kinds_in, kinds_out = [], [], [], []
     for la in layers:
-        t_top = _first_up(n_k - la.top(s_k), h)
-        t_bot = _first_up(n_k - la.bottom(s_k), h)
-        k_in, k_out = np.zeros(C, np.int8), np.ones(C, np.int8)
-        if la.s_range_mm is not None:
-            lo, hi = la.s_range_mm
-            g = np.minimum(s_k - lo, hi - s_k)  # ≥ 0 within the range: unimodal along a line
-            pos = g >= 0.0
-            anyp = pos.any(axis=1)
-            i0 = np.argmax(pos, axis=1)
-            i1 = g.shape[1] - 1 - np.argmax(pos[:, ::-1], axis=1)
-            rows = np.arange(C)
-            a0, b0 = g[rows, np.maximum(i0 - 1, 0)], g[rows, i0]
-            s_in = np.where(i0 > 0, (i0 - 1) + a0 / np.where(a0 != b0, a0 - b0, 1.0), 0.0) * h
-            last = i1 >= g.shape[1] - 1
-            a1, b1 = g[rows, i1], g[rows, np.minimum(i1 + 1, g.shape[1] - 1)]
-            s_out = np.where(last, np.inf, (i1 + a1 / np.where(a1 != b1, a1 - b1, 1.0)) * h)
-            s_in, s_out = np.where(anyp, s_in, np.inf), np.where(anyp, s_out, np.inf)
-            k_in = np.where(s_in > t_top, 2, 0).astype(np.int8)
-            k_out = np.where(s_out < t_bot, 2, 1).astype(np.int8)
-            t_top, t_bot = np.maximum(t_top, s_in), np.minimum(t_bot, s_out)
-        starts.append(t_top)
-        ends.append(t_bot)
+        t_in, t_out, k_in, k_out = (_layer_run if la.steep else _layer_span)(la, s_k, n_k, h)
+        starts.append(t_in)
+        ends.append(t_out)
         kinds_in.append(k_in)
         kinds_out.append(k_out)
     for e, _ in model.bones:
@@ -492,6 +473,91 @@ def _paint(model: Model, layers: list[Layer], n_tissues: int, s_k, n_k, sx, sy, 
     top = P - 1 - np.argmax(cover[:, :, ::-1], axis=2)  # the last painted thing covering it
     label = np.where(cover.any(axis=2), top + 1, 0)  # tissue index: 0 the surface tissue
     return _Paint(edges, label.astype(np.int64), kind.astype(np.int8), owner.astype(np.int64))
+
+
+def _layer_span(la: Layer, s_k: np.ndarray, n_k: np.ndarray, h: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where each A-line (knots ``h`` apart, skin coordinates ``s_k``, ``n_k``) enters and
+    leaves a layer whose edges it crosses once, downward: its first crossing of the top and of
+    the bottom, within the range along the skin (enter, leave, the edge it enters by, the
+    edge it leaves by: 0 top, 1 bottom, 2 the end of its range)."""
+    C = s_k.shape[0]
+    t_top = _first_up(n_k - la.top(s_k), h)
+    t_bot = _first_up(n_k - la.bottom(s_k), h)
+    k_in, k_out = np.zeros(C, np.int8), np.ones(C, np.int8)
+    if la.s_range_mm is not None:
+        lo, hi = la.s_range_mm
+        g = np.minimum(s_k - lo, hi - s_k)  # ≥ 0 within the range: unimodal along a line
+        pos = g >= 0.0
+        anyp = pos.any(axis=1)
+        i0 = np.argmax(pos, axis=1)
+        i1 = g.shape[1] - 1 - np.argmax(pos[:, ::-1], axis=1)
+        rows = np.arange(C)
+        a0, b0 = g[rows, np.maximum(i0 - 1, 0)], g[rows, i0]
+        s_in = np.where(i0 > 0, (i0 - 1) + a0 / np.where(a0 != b0, a0 - b0, 1.0), 0.0) * h
+        last = i1 >= g.shape[1] - 1
+        a1, b1 = g[rows, i1], g[rows, np.minimum(i1 + 1, g.shape[1] - 1)]
+        s_out = np.where(last, np.inf, (i1 + a1 / np.where(a1 != b1, a1 - b1, 1.0)) * h)
+        s_in, s_out = np.where(anyp, s_in, np.inf), np.where(anyp, s_out, np.inf)
+        k_in = np.where(s_in > t_top, 2, 0).astype(np.int8)
+        k_out = np.where(s_out < t_bot, 2, 1).astype(np.int8)
+        t_top, t_bot = np.maximum(t_top, s_in), np.minimum(t_bot, s_out)
+    return t_top, t_bot, k_in, k_out
+
+
+def _layer_run(la: Layer, s_k: np.ndarray, n_k: np.ndarray, h: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where each A-line (knots ``h`` apart, skin coordinates ``s_k``, ``n_k``) first is in
+    the layer — at or below its top, above its bottom, within its range along the skin —
+    and where it next leaves it: (enter, leave (inf: it does not), the edge it enters by,
+    the edge it leaves by: 0 top, 1 bottom, 2 the end of its range); inf, inf where it never
+    is. Each edge is crossed where its depth, linear between the knots, meets the line's; a
+    line may enter or leave by any edge, any number of times (a steep edge, such as a
+    septum, crossed from its side), the first stay is the layer's."""
+    C, K = s_k.shape
+    f = [n_k - la.top(s_k), n_k - la.bottom(s_k)]  # inside: ≥ 0, < 0
+    if la.s_range_mm is not None:
+        lo, hi = la.s_range_mm
+        f.append(np.minimum(s_k - lo, hi - s_k))  # inside: ≥ 0
+    F = np.array(f)  # (E, C, K)
+    E = F.shape[0]
+    a, b = F[:, :, :-1], F[:, :, 1:]
+    change = (a < 0) != (b < 0)
+    seg = np.arange(K - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tc = np.where(change, (seg + a / np.where(a != b, a - b, 1.0)) * h, np.inf)
+    # the events along each line: its start, then every edge's crossings, in order
+    ev = np.concatenate([np.zeros((C, 1)), tc.transpose(1, 0, 2).reshape(C, E * (K - 1))],
+                        axis=1)
+    who = np.concatenate([np.zeros(1, np.int8),
+                          np.repeat(np.arange(E, dtype=np.int8), K - 1)])
+    order = np.argsort(ev, axis=1, kind="stable")
+    ev = np.take_along_axis(ev, order, axis=1)
+    who = who[order]
+    # inside or not after each event: the edges' signs halfway to the next
+    nxt = np.concatenate([ev[:, 1:], np.full((C, 1), np.inf)], axis=1)
+    end = (K - 1) * h
+    mid = np.where(np.isfinite(nxt), 0.5 * (ev + nxt), np.minimum(ev + 0.5 * h, end))
+    x = np.clip(mid / h, 0.0, K - 1.000001)
+    i = x.astype(np.int64)
+    w = x - i
+    rows = np.arange(C)[:, None]
+    v = F[:, rows, i] * (1.0 - w) + F[:, rows, i + 1] * w  # (E, C, events)
+    inside = (v[0] >= 0) & (v[1] < 0)
+    if E > 2:
+        inside &= v[2] >= 0
+    inside &= np.isfinite(ev) & (ev < end)
+    any_in = inside.any(axis=1)
+    j0 = np.argmax(inside, axis=1)
+    r = np.arange(C)
+    later = ~inside & (np.arange(ev.shape[1])[None, :] > j0[:, None]) & np.isfinite(ev)
+    any_out = later.any(axis=1)
+    j1 = np.argmax(later, axis=1)
+    t_in = np.where(any_in, ev[r, j0], np.inf)
+    t_out = np.where(any_in & any_out, ev[r, j1], np.inf)
+    k_in = np.where(any_in, who[r, j0], 0).astype(np.int8)
+    k_out = np.where(any_in & any_out, who[r, j1], 1).astype(np.int8)
+    return t_in, t_out, k_in, k_out
 
 
 def _ray_ellipse(e: Ellipse, ox, oy, dx, dy) -> tuple[np.ndarray, np.ndarray]:
