@@ -48,8 +48,11 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.1"  # 1.1: the skin line kept over the whole contact (its echo judged against
-# the tissue below it only); 1.0 trimmed it where the face and the skin beside it are bright
+ALGORITHM = "layers 1.2"  # 1.2: the bone traced down its sides, column by column while its echo
+# has a shadow under it (1.1 kept it over the apex its parabola fits); the VI site at the bone's
+# apex among the columns where the aponeurosis above it is seen too. 1.1: the skin line kept over
+# the whole contact (its echo judged against the tissue below it only); 1.0 trimmed it where the
+# face and the skin beside it are bright
 OPERATOR = f"auto ({ALGORITHM})"
 """The operator name the algorithm's measurements carry in a measurement book."""
 
@@ -1090,6 +1093,20 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
         rows = _full_rows(c, scale, box, W)
         if kind in ("line", "intermediate aponeurosis"):  # not measured: its crest only
             crest, top, bot = rows, np.full(W, np.nan), np.full(W, np.nan)
+        elif reach is not None and kind == "bone":
+            # the bone's cortex curves down its sides, steeper than a band followed along
+            # the rows: traced column by column while its echo has a shadow under it, and
+            # read on the image blurred as little across the columns as along them
+            if pulse is None:
+                pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
+            Sb, Eb = (np.full_like(img, np.nan) for _ in range(2))
+            Sb[r0:r1, c0:c1] = _blur(img[r0:r1, c0:c1], sig_ax, sig_ax)
+            Eb[r0:r1, c0:c1] = _blur(np.exp(img[r0:r1, c0:c1] * (
+                DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)), sig_ax, sig_ax)
+            traced = _trace_bone(Sb, rows, box, spacing)
+            crest, top, bot = _echo_edges(Sb, Eb, traced, scale, reach, trim=True,
+                                          pulse_sigma=pulse)
+            top, bot = _smooth_arc(top, spacing), _smooth_arc(bot, spacing)
         elif reach is not None:
             # the scanner's frames: a boundary is where its specular echo is; a band's
             # edges are its outermost echoes, each followed smoothly along the line
@@ -1126,6 +1143,98 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             inside = (rr > a[ok][None, :]) & (rr < b[ok][None, :])
             echo = float(img[:, cols[ok]][inside].mean())
     return Analysis((H, W), box, tuple(lines), muscle, fat, echo, spacing)
+
+
+BONE_SHADOW_MM = (1.5, 4.0)
+"""The bone's trace: the shadow under its echo is judged over this far below it (the least
+where the image ends sooner, the most elsewhere)."""
+BONE_GAP = 2  # columns without a shadowed echo the trace steps over before it ends
+BONE_SEARCH_ROWS = 4  # the echo is looked for this far above the trace's prediction …
+BONE_SEARCH_SLOPE = 1.5  # … and this many times its slope (rows per column) below it (+4)
+
+
+def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
+    """The bone's crest (rows) per column: the longest run of columns where the line found
+    (``rows``) is a bone's echo — it echoes (ECHO_RATIO × the tissue above it, on the
+    envelope) and a shadow lies under it (SHADOW_RATIO × that tissue's grey) — extended
+    outward on each side column by column, the brightest row near where the course so far
+    predicts it while it still is one: down the bone's sides, which a line followed along the
+    rows leaves. NaN where the bone is not seen."""
+    r0, r1, c0, c1 = box
+    ax = spacing[0]
+    ratio = math.log(ECHO_RATIO) / (DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)
+    near, far = (max(2, int(round(v / ax))) for v in BONE_SHADOW_MM)
+
+    def echo(c: int, lo: int, hi: int) -> int | None:
+        """The brightest row of column ``c`` in [lo, hi] if it is a bone's echo."""
+        lo, hi = max(r0 + far + 3, lo), min(r1 - 1 - near - 3, hi)
+        if hi < lo:
+            return None
+        k = lo + int(np.argmax(G[lo:hi + 1, c]))
+        above = float(np.median(G[k - 3 - far: k - 2, c]))
+        reach = min(far, r1 - 1 - (k + 3))
+        below = float(np.median(G[k + 3: k + 4 + reach, c]))
+        return k if G[k, c] >= above + ratio and below < SHADOW_RATIO * above else None
+
+    out = np.full(rows.shape, np.nan)
+    for c in np.flatnonzero(np.isfinite(rows)):
+        if c0 <= c < c1:
+            y = int(round(rows[c]))
+            k = echo(int(c), y - 3, y + 3)
+            if k is not None:
+                out[c] = k
+    ok = np.isfinite(out)
+    ok = ndi.binary_closing(np.pad(ok, BONE_GAP + 1), np.ones(2 * BONE_GAP + 1, bool))[
+        BONE_GAP + 1: -BONE_GAP - 1] | ok
+    a, b = _longest_run_where(ok)
+    keep = np.zeros(ok.shape, bool)
+    keep[a:b] = True
+    out[~keep] = np.nan
+    seen = np.flatnonzero(np.isfinite(out))
+    if seen.size < 4:
+        return np.full(rows.shape, np.nan)
+    for step, start in ((-1, int(seen[0])), (+1, int(seen[-1]))):
+        back = [c for c in range(start, start - 6 * step, -step)
+                if 0 <= c < out.size and np.isfinite(out[c])]
+        y = float(out[start])
+        slope = (y - float(out[back[-1]])) / max(abs(back[-1] - start), 1)
+        c, miss = start + step, 0
+        while c0 <= c < c1 and miss <= BONE_GAP:
+            pred = y + slope
+            k = echo(c, int(math.floor(pred - BONE_SEARCH_ROWS)),
+                     int(math.ceil(pred + 4 + BONE_SEARCH_SLOPE * abs(slope))))
+            if k is not None:
+                out[c] = k
+                slope = 0.5 * slope + 0.5 * (k - y) / (miss + 1)
+                y, miss = float(k), 0
+            else:
+                y, miss = y + slope, miss + 1
+            c += step
+    return out
+
+
+def _smooth_arc(y: np.ndarray, spacing, sigma_mm: float = 0.5) -> np.ndarray:
+    """A line's rows per column smoothed along its own length (a Gaussian of ``sigma_mm`` of
+    arc on its columns' and rows' positions in mm), so that its steep parts are smoothed as
+    much as its level ones; NaN where it is not seen. Each run of columns on its own."""
+    out = np.full_like(y, np.nan)
+    fin = np.isfinite(y)
+    d = np.diff(np.concatenate([[0], fin.astype(np.int8), [0]]))
+    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+        x = np.arange(a, b) * spacing[1]
+        z = y[a:b] * spacing[0]
+        if b - a < 3:
+            out[a:b] = y[a:b]
+            continue
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(z)))])
+        grid = np.arange(0.0, arc[-1] + 1e-9, 0.05)
+        gx, gz = np.interp(grid, arc, x), np.interp(grid, arc, z)
+        s = sigma_mm / 0.05
+        gx = ndi.gaussian_filter1d(gx, s, mode="nearest")
+        gz = ndi.gaussian_filter1d(gz, s, mode="nearest")
+        order = np.argsort(gx, kind="stable")
+        out[a:b] = np.interp(x, gx[order], gz[order]) / spacing[0]
+    return out
 
 
 def _columns(sup, deep, box, column):
@@ -1247,7 +1356,8 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
             continue
         at = col
         if lower == "bone":  # over the bone: at its surface's shallowest point (its apex)
-            seen = np.flatnonzero(np.isfinite(lo.top))
+            # among the columns where the line above it is seen too
+            seen = np.flatnonzero(np.isfinite(lo.top) & np.isfinite(u.bottom))
             if seen.size == 0:
                 continue
             at = float(seen[np.argmin(lo.top[seen])])
