@@ -49,7 +49,9 @@ __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", 
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
 ALGORITHM = "layers 1.2"  # 1.2: the bone traced down its sides, column by column while its echo
-# has a shadow under it (1.1 kept it over the apex its parabola fits); the VI site at the bone's
+# has a shadow under it (1.1 kept it over the apex its parabola fits); the deep aponeurosis
+# traced on from its strongest echo where it bends away from its parabola (not onto the
+# fascia's multiple, at twice the fascia's depth, which runs on straight); the VI site at the bone's
 # apex among the columns where the aponeurosis above it is seen too. 1.1: the skin line kept over
 # the whole contact (its echo judged against the tissue below it only); 1.0 trimmed it where the
 # face and the skin beside it are bright
@@ -1114,6 +1116,13 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
             crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=not phantom,
                                           pulse_sigma=pulse, below_only=kind == "skin")
+            if kind == "deep aponeurosis" and not phantom and np.isfinite(crest).any():
+                # where it bends (round a muscle's edge) it leaves the course it was
+                # followed along: traced on from where its echo stands out
+                traced = _trace_echo(S, E, crest, box, reach, _multiples(lines, img.shape))
+                traced = np.where(np.isfinite(traced), traced, crest)  # else as it was found
+                crest, top, bot = _echo_edges(S, E, traced, scale, reach, trim=True,
+                                              pulse_sigma=pulse)
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
         else:
@@ -1206,6 +1215,102 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
             if k is not None:
                 out[c] = k
                 slope = 0.5 * slope + 0.5 * (k - y) / (miss + 1)
+                y, miss = float(k), 0
+            else:
+                y, miss = y + slope, miss + 1
+            c += step
+    return out
+
+
+TRACE_SEARCH_ROWS = 4  # a traced line's crest is looked for this far either side of its
+# predicted row (and its slope's worth, rows per column, more)
+TRACE_GAP = 8  # columns without its echo a trace steps over before it ends (as a line's extent)
+TRACE_SEED = 9  # columns about its strongest echo a trace starts from
+
+
+MULTIPLE_ROWS = 2  # rows either side of a shallower line's multiple a trace does not take
+
+
+def _multiples(lines: list, shape) -> np.ndarray:
+    """Where the probe face's multiple of the skin's and the fascia's echoes lies (the echo
+    sent back again by the face: at twice their depth below it, the scanner's frames' first
+    row): a (rows, columns) mask, MULTIPLE_ROWS either side of twice each of their edges'
+    depth (interpolated across the columns where an edge is not seen)."""
+    H, W = shape
+    mask = np.zeros((H, W), bool)
+    cols = np.arange(W)
+    for ln in lines:
+        if ln.kind not in ("skin", "superficial aponeurosis"):
+            continue
+        for e in (ln.top, ln.bottom):
+            ok = np.isfinite(e)
+            if ok.sum() < 2:
+                continue
+            r = 2.0 * (np.interp(cols, cols[ok], e[ok]) + 0.5) - 0.5  # depth (r + ½) doubled
+            for d in range(-MULTIPLE_ROWS, MULTIPLE_ROWS + 1):
+                rr = np.rint(r).astype(np.intp) + d
+                keep = (rr >= 0) & (rr < H)
+                mask[rr[keep], cols[keep]] = True
+    return mask
+
+
+def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int,
+                avoid: np.ndarray | None = None) -> np.ndarray:
+    """A band's crest (rows) traced column by column from where its echo is strongest along
+    the course it was found on (``crest``; TRACE_SEED columns about there), out to both
+    sides: the brightest row of ``S`` near where the trace so far predicts it (the row and
+    slope it reached), while its echo stands out of the tissue on both sides (the envelope
+    ``E`` there ECHO_RATIO × the mean beyond the band on each side, within ``reach`` rows) —
+    gaps of TRACE_GAP columns stepped over; rows ``avoid`` marks (the multiples of shallower
+    echoes, :func:`_multiples`) are taken only where no echo lies beside them. Where the band bends away from the course it
+    was found on (round a muscle's edge), the echo that went on along that course is not
+    taken for it."""
+    r0, r1, c0, c1 = box
+    out = crest.copy()
+    seen = np.flatnonzero(np.isfinite(crest))
+    if seen.size < 8:
+        return out
+    side = max(2, reach // 3)  # the band's half-width: the tissue is looked at beyond it
+
+    def echo(c: int, lo: int, hi: int) -> int | None:
+        lo, hi = max(r0 + reach, lo), min(r1 - 1 - reach, hi)
+        if hi < lo:
+            return None
+        col = S[lo:hi + 1, c]
+        tries = [col]
+        if avoid is not None and avoid[lo:hi + 1, c].any():  # first away from the multiples
+            tries.insert(0, np.where(avoid[lo:hi + 1, c], -np.inf, col))
+        for v in tries:
+            if not np.isfinite(v).any():
+                continue
+            k = lo + int(np.argmax(v))
+            above = float(np.mean(E[k - reach: k - side, c]))
+            below = float(np.mean(E[k + side + 1: k + reach + 1, c]))
+            if E[k, c] >= ECHO_RATIO * max(above, below):
+                return k
+        return None
+
+    # from where its echo is strongest (over TRACE_SEED columns), out to both sides
+    at = np.where(np.isfinite(crest), np.rint(np.nan_to_num(crest)).astype(np.intp), 0)
+    strength = np.where(np.isfinite(crest), E[np.clip(at, 0, E.shape[0] - 1),
+                                              np.arange(crest.size)], 0.0)
+    strength = ndi.uniform_filter1d(np.nan_to_num(strength), TRACE_SEED, mode="constant")
+    best = int(seen[np.argmax(strength[seen])])
+    out = np.full(crest.shape, np.nan)
+    near = seen[np.abs(seen - best) <= TRACE_SEED // 2]
+    out[near] = crest[near]
+    for step in (-1, 1):
+        start = int(near[0] if step < 0 else near[-1])
+        y = float(out[start])
+        slope = float(np.polyfit(near, crest[near], 1)[0]) if near.size >= 3 else 0.0
+        c, miss = start + step, 0
+        while c0 <= c < c1 and miss <= TRACE_GAP:
+            pred = y + slope
+            k = echo(c, int(math.floor(pred - TRACE_SEARCH_ROWS - abs(slope))),
+                     int(math.ceil(pred + TRACE_SEARCH_ROWS + abs(slope))))
+            if k is not None:
+                out[c] = k
+                slope = 0.7 * slope + 0.3 * (k - y) / (miss + 1)
                 y, miss = float(k), 0
             else:
                 y, miss = y + slope, miss + 1
