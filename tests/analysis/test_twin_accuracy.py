@@ -82,3 +82,26 @@ def test_the_skin_line_is_followed_wherever_the_face_touches_the_skin():
         assert seen.sum() >= 0.9 * contact.sum(), f"s = {s}: {seen.sum()} of {contact.sum()}"
         err_mm = np.abs(skin.bottom[seen] - want[seen]) * spec.spacing_mm[0]
         assert np.median(err_mm) <= 0.1
+
+
+def test_the_bone_is_found_down_its_sides():
+    """The femur's cortex curves down its sides, steeper than the course a line is followed
+    along: it is traced while its echo has a shadow under it, over nearly all of the columns
+    that meet the bone (layers 1.1 found it only over the apex), its top edge where the
+    twin's bone begins."""
+    model, spec = get_model("thigh"), ProbeSpec()
+    rng = np.random.default_rng(5)
+    for s in (-6.0, 6.0):
+        img, truth, _ = render_frame(model, skin_pose(model, s), spec, rng)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            a = analyse(img, spec.spacing_mm, scan_subject="thigh")
+        bone = a.line("bone")
+        assert bone is not None
+        want = truth["femur top"] / spec.spacing_mm[0] - 0.5  # rows
+        meets = np.isfinite(want)
+        found = np.isfinite(bone.top)
+        assert (found & ~meets).sum() <= 2  # not beyond the bone
+        assert (found & meets).sum() >= 0.85 * meets.sum()
+        err = (bone.top - want)[found & meets] * spec.spacing_mm[0]
+        assert abs(np.median(err)) <= 0.05 and np.percentile(np.abs(err), 90) <= 0.5

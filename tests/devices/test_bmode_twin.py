@@ -25,6 +25,7 @@ from sarco_gui.devices.sim.phantoms import (
     MUSCLE_RF,
     MUSCLE_VI,
     SKIN,
+    THIGH_FEMUR_S_MM,
     THIGH_RF_CENTRE_MM,
     THIGH_RF_HALF_MM,
     Ellipse,
@@ -226,6 +227,52 @@ def test_the_thigh_has_its_layers_in_order(thigh_frame):
     assert "femur bottom" not in truth  # nothing behind the bone is seen
 
 
+@pytest.mark.parametrize("s", [-30.0, 20.0])
+def test_the_vastus_intermedius_lies_on_the_femur_and_ends_beside_it(s):
+    """Anatomy: the VI arises from the femoral shaft and lies on it; beside the bone the
+    vastus lateralis and medialis lie deep to the aponeurosis. Probe over either side of the
+    femur: wherever a column meets the bone, the VI reaches it (its bottom is the bone's
+    surface) from the deep aponeurosis; a column that misses the bone by more than a few mm
+    has no VI (the old twin's VI was a 30 mm slab across the whole image, ending in plain
+    muscle)."""
+    _, truth, _ = render_envelope(THIGH, skin_pose(THIGH, s))
+    femur = truth["femur top"]
+    top, bottom = truth["vastus intermedius top"], truth["vastus intermedius bottom"]
+    on_bone = np.flatnonzero(np.isfinite(femur))
+    assert on_bone.size > 60
+    # (a column that meets the bone below its widest point meets the vastus lying there)
+    inner = on_bone[(on_bone >= on_bone[0] + int(2.0 / DX)) | (on_bone[0] == 0)]
+    inner = inner[(inner <= on_bone[-1] - int(2.0 / DX)) | (on_bone[-1] == SPEC.columns - 1)]
+    assert np.allclose(bottom[inner], femur[inner])
+    vi = on_bone[np.isfinite(bottom[on_bone])]
+    assert np.allclose(bottom[vi], femur[vi])
+    apo = truth["deep aponeurosis bottom"]
+    assert (top[inner] >= apo[inner] - 1e-9).all()
+    apex = on_bone[np.argmin(femur[on_bone])]
+    assert top[apex] == pytest.approx(apo[apex])
+    # beside the bone: VI only within a few mm of its side (the septum), none beyond
+    side = on_bone[0] if on_bone[0] > 0 else on_bone[-1]
+    step = -1 if on_bone[0] > 0 else 1
+    far = np.arange(side + step * int(8.0 / DX), -1 if step < 0 else SPEC.columns, step)
+    assert far.size > 10 and np.isnan(top[far]).all()
+
+
+def test_beside_the_femur_the_vastus_intermedius_ends_in_a_septum():
+    """Probe over the femur's top: beside each side of the bone the VI's deep border is a
+    septum rising from the bone's side to the deep aponeurosis — columns just beside the bone
+    see the VI end against muscle, the nearer the bone the deeper."""
+    _, truth, _ = render_envelope(THIGH, skin_pose(THIGH, THIGH_FEMUR_S_MM))
+    femur, bottom = truth["femur top"], truth["vastus intermedius bottom"]
+    apo = truth["deep aponeurosis bottom"]
+    on_bone = np.flatnonzero(np.isfinite(femur))
+    for side, step in ((on_bone[0], -1), (on_bone[-1], 1)):
+        beside = side + step * np.arange(1, int(2.0 / DX))
+        assert np.isfinite(bottom[beside]).all()
+        assert (bottom[beside] > apo[beside] + 10.0).all()  # deep: the septum's foot
+        assert (bottom[beside] < femur[side] + 1.0).all()
+        assert np.all(np.diff(bottom[beside]) < 0)  # rising away from the bone
+
+
 def test_along_the_sweep_the_rectus_femoris_is_a_spindle_that_ends_inside_it():
     ss = np.linspace(*SWEEP_S_MM, 13)
     rf, fat = [], []
@@ -296,3 +343,22 @@ def test_fat_strains_at_least_twice_as_much_as_muscle_at_the_same_force():
     fat_strain, muscle_strain = (f1 - f5) / f1, (m1 - m5) / m1
     assert muscle_strain > 0.005
     assert fat_strain >= 2.0 * muscle_strain
+
+
+def test_a_steep_layer_is_left_by_whichever_edge_the_line_crosses():
+    """A layer whose top rises steeply along the skin (a septum) is left through its top by a
+    line running toward the rise: the renderer paints the line's first stay in it (a plain
+    layer's rule, its first crossing of the top and of the bottom, would run on to the
+    bottom)."""
+    from sarco_gui.devices.sim.phantoms import Layer, Profile  # noqa: PLC0415
+    from sarco_gui.devices.sim.ultrasound import _layer_run, _layer_span  # noqa: PLC0415
+
+    top = Profile((-10.0, 0.0, 4.0, 10.0), (5.0, 5.0, 30.0, 30.0))
+    t = np.arange(0.0, 51.0)[None, :]  # knots 1 mm apart along one line
+    s_k, n_k = -10.0 + 0.5 * t, t
+    steep = Layer(MUSCLE_VI, top, 40.0, steep=True)
+    t_in, t_out, k_in, k_out = (v[0] for v in _layer_run(steep, s_k, n_k, 1.0))
+    assert t_in == pytest.approx(5.0) and k_in == 0
+    assert 20.0 < t_out < 28.0 and k_out == 0  # out through the top, before it reaches 30
+    plain = _layer_span(dataclasses.replace(steep, steep=False), s_k, n_k, 1.0)
+    assert plain[1][0] == pytest.approx(40.0)  # the plain rule: on to the bottom
