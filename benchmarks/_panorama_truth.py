@@ -14,8 +14,7 @@ import json
 
 import numpy as np
 
-from sarco_gui.analysis.csa import (RegionOutline, curve_from_points, frame_edges,
-                                    region_outline)
+from sarco_gui.analysis.csa import RegionOutline, curve_from_points, frame_edges, region_outline
 from sarco_gui.core.calibration import Rigid
 from sarco_gui.core.tracking import image_to_reference, pixels_to_plane
 from sarco_gui.devices.sim.truth import draw_truth

@@ -1084,6 +1084,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
     lines = []
     reach = None
     pulse = None
+    followed_top = None  # the deep aponeurosis's top edge before its trace
     if scan:
         reach = max(4, int(round(BAND_REACH_MM / spacing[0])))
         # echoes are placed on the envelope: the display's log compression undone
@@ -1118,7 +1119,10 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                                           pulse_sigma=pulse, below_only=kind == "skin")
             if kind == "deep aponeurosis" and not phantom and np.isfinite(crest).any():
                 # where it bends (round a muscle's edge) it leaves the course it was
-                # followed along: traced on from where its echo stands out
+                # followed along: traced on from where its echo stands out (for the
+                # outlines and the VI; the column the muscle is measured at stays the
+                # centre of where it was found along that course)
+                followed_top = _smooth_along(top)
                 traced = _trace_echo(S, E, crest, box, reach, _multiples(lines, img.shape))
                 traced = np.where(np.isfinite(traced), traced, crest)  # else as it was found
                 crest, top, bot = _echo_edges(S, E, traced, scale, reach, trim=True,
@@ -1136,7 +1140,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
     by_kind = {ln.kind: (ln, p) for ln, (_, _, p) in zip(lines, classified, strict=True)}
     sup = by_kind.get("superficial aponeurosis")
     deep = by_kind.get("deep aponeurosis")
-    col, cols = _columns(sup, deep, box, column)
+    col, cols = _columns(sup, deep, box, column, followed_top)
     muscle = _between("muscle", sup, deep, col, cols, spacing, "superficial aponeurosis",
                       "deep aponeurosis")
     skin = by_kind.get("skin")
@@ -1262,9 +1266,9 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
     slope it reached), while its echo stands out of the tissue on both sides (the envelope
     ``E`` there ECHO_RATIO × the mean beyond the band on each side, within ``reach`` rows) —
     gaps of TRACE_GAP columns stepped over; rows ``avoid`` marks (the multiples of shallower
-    echoes, :func:`_multiples`) are taken only where no echo lies beside them. Where the band bends away from the course it
-    was found on (round a muscle's edge), the echo that went on along that course is not
-    taken for it."""
+    echoes, :func:`_multiples`) are taken only where no echo lies beside them. Where the
+    band bends away from the course it was found on (round a muscle's edge), the echo that
+    went on along that course is not taken for it."""
     r0, r1, c0, c1 = box
     out = crest.copy()
     seen = np.flatnonzero(np.isfinite(crest))
@@ -1342,9 +1346,10 @@ def _smooth_arc(y: np.ndarray, spacing, sigma_mm: float = 0.5) -> np.ndarray:
     return out
 
 
-def _columns(sup, deep, box, column):
+def _columns(sup, deep, box, column, deep_top=None):
     """The column measured at and the columns its median is over: ``column`` (±2), or the
-    central third of where both aponeuroses' inner edges are found."""
+    central third of where both aponeuroses' inner edges are found (the deep one's as
+    ``deep_top`` gives it, if given: where it was found before it was traced on)."""
     r0, r1, c0, c1 = box
     if column is not None:
         c = float(column)
@@ -1354,7 +1359,8 @@ def _columns(sup, deep, box, column):
         mid = (c0 + c1) / 2
         third = (c1 - c0) / 3
         return mid, np.arange(int(c0 + third), int(c1 - third))
-    both = np.flatnonzero(np.isfinite(sup[0].bottom) & np.isfinite(deep[0].top))
+    deep_top = deep[0].top if deep_top is None else deep_top
+    both = np.flatnonzero(np.isfinite(sup[0].bottom) & np.isfinite(deep_top))
     if both.size == 0:
         return (c0 + c1) / 2, np.arange(0)
     lo, hi = both.min(), both.max()

@@ -365,7 +365,8 @@ def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
             "n_frames_analysed": len(edges)}
 
 
-OUTLINE_ALGORITHM = "csa 1.0"
+OUTLINE_ALGORITHM = "csa 1.1"  # 1.1: on layers 1.2 (the bone down its sides, the deep aponeurosis
+# where it bends: the vastus intermedius over the whole femur)
 """The automatic outlines' version (:mod:`sarco_gui.analysis.csa` on the frames' boundaries
 by :mod:`sarco_gui.analysis.layers`); an outline proposed to a clinician carries it."""
 

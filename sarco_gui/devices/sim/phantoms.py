@@ -584,12 +584,13 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
     # shaft and lies on it, under the rectus femoris; the vastus lateralis and medialis wrap
     # round it and lie on each side of it, deep to the aponeurosis, the medial surface of the
     # shaft being covered by the vastus medialis (Gray's Anatomy, 41st ed., Standring 2016:
-    # the anterior compartment of the thigh). So the VI here lies on the femur: its deep border is the bone's
-    # surface (the femur, painted over it, ends it wherever a line meets the bone), and
-    # beside each side of the bone it ends in an intermuscular septum against the vastus
-    # lateralis / medialis, rising from the bone's side to the deep aponeurosis — muscle
-    # against muscle, a faint interface, steep to the beam (the anisotropy leaves little of
-    # its echo).
+    # the anterior compartment of the thigh). So the VI here lies on the femur: its deep
+    # border is the bone's surface (the femur, painted over it, ends it wherever a line
+    # meets the bone), and beside each side of the bone it ends in an intermuscular septum
+    # against the vastus lateralis / medialis, rising from the bone's side to the deep
+    # aponeurosis (_vi_profiles) — muscle against muscle, a faint interface, steep to the
+    # beam (the anisotropy leaves little of its echo). Its edges are as steep as the
+    # A-lines: a steep layer.
     vi_top, vi_bottom, vi_range = _vi_profiles(outline, p["apo_bottom"], femur[0],
                                                THIGH_FEMUR_S_MM)
     sf = THIGH_FEMUR_S_MM
