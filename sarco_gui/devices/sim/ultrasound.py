@@ -515,48 +515,56 @@ def _layer_run(la: Layer, s_k: np.ndarray, n_k: np.ndarray, h: float
     line may enter or leave by any edge, any number of times (a steep edge, such as a
     septum, crossed from its side), the first stay is the layer's."""
     C, K = s_k.shape
+    t_in, t_out = np.full(C, np.inf), np.full(C, np.inf)
+    k_in, k_out = np.zeros(C, np.int8), np.ones(C, np.int8)
     f = [n_k - la.top(s_k), n_k - la.bottom(s_k)]  # inside: ≥ 0, < 0
     if la.s_range_mm is not None:
         lo, hi = la.s_range_mm
         f.append(np.minimum(s_k - lo, hi - s_k))  # inside: ≥ 0
     F = np.array(f)  # (E, C, K)
-    E = F.shape[0]
+    # only the lines that are ever below its top, above its bottom and in its range
+    live = np.flatnonzero((F[0] >= 0).any(axis=1) & (F[1] < 0).any(axis=1)
+                          & ((F[2] >= 0).any(axis=1) if len(f) > 2 else True))
+    if live.size == 0:
+        return t_in, t_out, k_in, k_out
+    F = F[:, live]
+    E, L = F.shape[0], live.size
     a, b = F[:, :, :-1], F[:, :, 1:]
     change = (a < 0) != (b < 0)
     seg = np.arange(K - 1)
     with np.errstate(invalid="ignore", divide="ignore"):
         tc = np.where(change, (seg + a / np.where(a != b, a - b, 1.0)) * h, np.inf)
-    # the events along each line: its start, then every edge's crossings, in order
-    ev = np.concatenate([np.zeros((C, 1)), tc.transpose(1, 0, 2).reshape(C, E * (K - 1))],
+    # the events along each line: its start, then every edge's crossings, in order; each
+    # crossing flips its edge's side
+    ev = np.concatenate([np.zeros((L, 1)), tc.transpose(1, 0, 2).reshape(L, E * (K - 1))],
                         axis=1)
     who = np.concatenate([np.zeros(1, np.int8),
                           np.repeat(np.arange(E, dtype=np.int8), K - 1)])
     order = np.argsort(ev, axis=1, kind="stable")
     ev = np.take_along_axis(ev, order, axis=1)
     who = who[order]
-    # inside or not after each event: the edges' signs halfway to the next
-    nxt = np.concatenate([ev[:, 1:], np.full((C, 1), np.inf)], axis=1)
-    end = (K - 1) * h
-    mid = np.where(np.isfinite(nxt), 0.5 * (ev + nxt), np.minimum(ev + 0.5 * h, end))
-    x = np.clip(mid / h, 0.0, K - 1.000001)
-    i = x.astype(np.int64)
-    w = x - i
-    rows = np.arange(C)[:, None]
-    v = F[:, rows, i] * (1.0 - w) + F[:, rows, i + 1] * w  # (E, C, events)
-    inside = (v[0] >= 0) & (v[1] < 0)
+    start = F[:, :, 0] < 0  # (E, L): each edge's side at the line's start (True: negative)
+    flips = np.zeros((E,) + ev.shape, bool)
+    fin = np.isfinite(ev)
+    fin[:, 0] = False  # the start is no crossing
+    for e in range(E):
+        flips[e] = fin & (who == e)
+    neg = start[:, :, None] ^ (np.cumsum(flips, axis=2) % 2 == 1)  # (E, L, events)
+    inside = ~neg[0] & neg[1]
     if E > 2:
-        inside &= v[2] >= 0
+        inside &= ~neg[2]
+    end = (K - 1) * h
     inside &= np.isfinite(ev) & (ev < end)
     any_in = inside.any(axis=1)
     j0 = np.argmax(inside, axis=1)
-    r = np.arange(C)
+    r = np.arange(L)
     later = ~inside & (np.arange(ev.shape[1])[None, :] > j0[:, None]) & np.isfinite(ev)
     any_out = later.any(axis=1)
     j1 = np.argmax(later, axis=1)
-    t_in = np.where(any_in, ev[r, j0], np.inf)
-    t_out = np.where(any_in & any_out, ev[r, j1], np.inf)
-    k_in = np.where(any_in, who[r, j0], 0).astype(np.int8)
-    k_out = np.where(any_in & any_out, who[r, j1], 1).astype(np.int8)
+    t_in[live] = np.where(any_in, ev[r, j0], np.inf)
+    t_out[live] = np.where(any_in & any_out, ev[r, j1], np.inf)
+    k_in[live] = np.where(any_in, who[r, j0], 0)
+    k_out[live] = np.where(any_in & any_out, who[r, j1], 1)
     return t_in, t_out, k_in, k_out
 
 
