@@ -1166,6 +1166,15 @@ BONE_SEARCH_ROWS = 4  # the echo is looked for this far above the trace's predic
 BONE_SEARCH_SLOPE = 1.5  # … and this many times its slope (rows per column) below it (+4)
 
 
+def _median(v: np.ndarray) -> float:
+    """np.median of a short 1-D array, without its overhead (the same number)."""
+    n = v.size
+    if n % 2:
+        return float(np.partition(v, n // 2)[n // 2])
+    p = np.partition(v, (n // 2 - 1, n // 2))
+    return float((p[n // 2 - 1] + p[n // 2]) / 2)
+
+
 def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
     """The bone's crest (rows) per column: the longest run of columns where the line found
     (``rows``) is a bone's echo — it echoes (ECHO_RATIO × the tissue above it, on the
@@ -1184,18 +1193,32 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
         if hi < lo:
             return None
         k = lo + int(np.argmax(G[lo:hi + 1, c]))
-        above = float(np.median(G[k - 3 - far: k - 2, c]))
+        above = _median(G[k - 3 - far: k - 2, c])
         reach = min(far, r1 - 1 - (k + 3))
-        below = float(np.median(G[k + 3: k + 4 + reach, c]))
+        below = _median(G[k + 3: k + 4 + reach, c])
         return k if G[k, c] >= above + ratio and below < SHADOW_RATIO * above else None
 
     out = np.full(rows.shape, np.nan)
-    for c in np.flatnonzero(np.isfinite(rows)):
-        if c0 <= c < c1:
-            y = int(round(rows[c]))
-            k = echo(int(c), y - 3, y + 3)
-            if k is not None:
-                out[c] = k
+    cs = np.flatnonzero(np.isfinite(rows))
+    cs = cs[(cs >= c0) & (cs < c1)]
+    if cs.size:  # echo() on every column of the line found, at once
+        y = np.rint(rows[cs]).astype(np.intp)
+        lo, hi = np.maximum(r0 + far + 3, y - 3), np.minimum(r1 - 1 - near - 3, y + 3)
+        w = np.arange(7)
+        idx = lo[:, None] + w[None, :]
+        val = np.where(idx <= hi[:, None], G[np.clip(idx, 0, G.shape[0] - 1), cs[:, None]],
+                       -np.inf)
+        k = lo + np.argmax(val, axis=1)
+        a_idx = k[:, None] - 3 - far + np.arange(far + 1)[None, :]
+        above = np.median(G[np.clip(a_idx, 0, G.shape[0] - 1), cs[:, None]], axis=1)
+        reach = np.minimum(far, r1 - 1 - (k + 3))
+        b_off = np.arange(far + 1)[None, :]
+        b_idx = k[:, None] + 3 + b_off
+        below = np.nanmedian(np.where(b_off <= reach[:, None],
+                                      G[np.clip(b_idx, 0, G.shape[0] - 1), cs[:, None]],
+                                      np.nan), axis=1)
+        good = (hi >= lo) & (G[k, cs] >= above + ratio) & (below < SHADOW_RATIO * above)
+        out[cs[good]] = k[good]
     ok = np.isfinite(out)
     ok = ndi.binary_closing(np.pad(ok, BONE_GAP + 1), np.ones(2 * BONE_GAP + 1, bool))[
         BONE_GAP + 1: -BONE_GAP - 1] | ok
@@ -1276,6 +1299,11 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
         return out
     side = max(2, reach // 3)  # the band's half-width: the tissue is looked at beyond it
 
+    cum = np.concatenate([np.zeros((1, E.shape[1])), np.nancumsum(E, axis=0, dtype=np.float64)])
+
+    def mean(c: int, a: int, b: int) -> float:  # of E[a:b, c] (inside the image's rows)
+        return float((cum[b, c] - cum[a, c]) / (b - a))
+
     def echo(c: int, lo: int, hi: int) -> int | None:
         lo, hi = max(r0 + reach, lo), min(r1 - 1 - reach, hi)
         if hi < lo:
@@ -1288,8 +1316,8 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
             if not np.isfinite(v).any():
                 continue
             k = lo + int(np.argmax(v))
-            above = float(np.mean(E[k - reach: k - side, c]))
-            below = float(np.mean(E[k + side + 1: k + reach + 1, c]))
+            above = mean(c, k - reach, k - side)
+            below = mean(c, k + side + 1, k + reach + 1)
             if E[k, c] >= ECHO_RATIO * max(above, below):
                 return k
         return None
