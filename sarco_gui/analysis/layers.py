@@ -48,10 +48,15 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.2"  # 1.2 (images of any scanner; the scanner's own frames unchanged): the
-# region's rows not cut off at dark tissue, band edges by the rule chosen on the dev set (the
-# model's "edges"). 1.1: the skin line kept over the whole contact (its echo judged against
-# the tissue below it only); 1.0 trimmed it where the face and the skin beside it are bright
+ALGORITHM = "layers 1.2"  # 1.2 — images of any scanner: the region's rows not cut off at dark
+# tissue, band edges by the rule chosen on the dev set (the model's "edges"); the scanner's own
+# frames: the bone traced down its sides, column by column while its echo has a shadow under it
+# (1.1 kept it over the apex its parabola fits); the deep aponeurosis traced on from its
+# strongest echo where it bends away from its parabola (not onto the fascia's multiple, at twice
+# the fascia's depth, which runs on straight); the VI site at the bone's apex among the columns
+# where the aponeurosis above it is seen too. 1.1: the skin line kept over the whole contact (its
+# echo judged against the tissue below it only); 1.0 trimmed it where the face and the skin
+# beside it are bright
 OPERATOR = f"auto ({ALGORITHM})"
 """The operator name the algorithm's measurements carry in a measurement book."""
 
@@ -1137,6 +1142,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
     lines = []
     reach = None
     pulse = None
+    followed_top = None  # the deep aponeurosis's top edge before its trace
     if scan:
         reach = max(4, int(round(BAND_REACH_MM / spacing[0])))
         # echoes are placed on the envelope: the display's log compression undone
@@ -1148,6 +1154,20 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
         rows = _full_rows(c, scale, box, W)
         if kind in ("line", "intermediate aponeurosis"):  # not measured: its crest only
             crest, top, bot = rows, np.full(W, np.nan), np.full(W, np.nan)
+        elif reach is not None and kind == "bone":
+            # the bone's cortex curves down its sides, steeper than a band followed along
+            # the rows: traced column by column while its echo has a shadow under it, and
+            # read on the image blurred as little across the columns as along them
+            if pulse is None:
+                pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
+            Sb, Eb = (np.full_like(img, np.nan) for _ in range(2))
+            Sb[r0:r1, c0:c1] = _blur(img[r0:r1, c0:c1], sig_ax, sig_ax)
+            Eb[r0:r1, c0:c1] = _blur(np.exp(img[r0:r1, c0:c1] * (
+                DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)), sig_ax, sig_ax)
+            traced = _trace_bone(Sb, rows, box, spacing)
+            crest, top, bot = _echo_edges(Sb, Eb, traced, scale, reach, trim=True,
+                                          pulse_sigma=pulse)
+            top, bot = _smooth_arc(top, spacing), _smooth_arc(bot, spacing)
         elif reach is not None:
             # the scanner's frames: a boundary is where its specular echo is; a band's
             # edges are its outermost echoes, each followed smoothly along the line
@@ -1155,6 +1175,16 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
             crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=not phantom,
                                           pulse_sigma=pulse, below_only=kind == "skin")
+            if kind == "deep aponeurosis" and not phantom and np.isfinite(crest).any():
+                # where it bends (round a muscle's edge) it leaves the course it was
+                # followed along: traced on from where its echo stands out (for the
+                # outlines and the VI; the column the muscle is measured at stays the
+                # centre of where it was found along that course)
+                followed_top = _smooth_along(top)
+                traced = _trace_echo(S, E, crest, box, reach, _multiples(lines, img.shape))
+                traced = np.where(np.isfinite(traced), traced, crest)  # else as it was found
+                crest, top, bot = _echo_edges(S, E, traced, scale, reach, trim=True,
+                                              pulse_sigma=pulse)
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
         else:
@@ -1168,7 +1198,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
     by_kind = {ln.kind: (ln, p) for ln, (_, _, p) in zip(lines, classified, strict=True)}
     sup = by_kind.get("superficial aponeurosis")
     deep = by_kind.get("deep aponeurosis")
-    col, cols = _columns(sup, deep, box, column)
+    col, cols = _columns(sup, deep, box, column, followed_top)
     muscle = _between("muscle", sup, deep, col, cols, spacing, "superficial aponeurosis",
                       "deep aponeurosis")
     skin = by_kind.get("skin")
@@ -1196,9 +1226,226 @@ def edge_image(img: np.ndarray, box) -> np.ndarray:
     return S
 
 
-def _columns(sup, deep, box, column):
+BONE_SHADOW_MM = (1.5, 4.0)
+"""The bone's trace: the shadow under its echo is judged over this far below it (the least
+where the image ends sooner, the most elsewhere)."""
+BONE_GAP = 2  # columns without a shadowed echo the trace steps over before it ends
+BONE_SEARCH_ROWS = 4  # the echo is looked for this far above the trace's prediction …
+BONE_SEARCH_SLOPE = 1.5  # … and this many times its slope (rows per column) below it (+4)
+
+
+def _median(v: np.ndarray) -> float:
+    """np.median of a short 1-D array, without its overhead (the same number)."""
+    n = v.size
+    if n % 2:
+        return float(np.partition(v, n // 2)[n // 2])
+    p = np.partition(v, (n // 2 - 1, n // 2))
+    return float((p[n // 2 - 1] + p[n // 2]) / 2)
+
+
+def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
+    """The bone's crest (rows) per column: the longest run of columns where the line found
+    (``rows``) is a bone's echo — it echoes (ECHO_RATIO × the tissue above it, on the
+    envelope) and a shadow lies under it (SHADOW_RATIO × that tissue's grey) — extended
+    outward on each side column by column, the brightest row near where the course so far
+    predicts it while it still is one: down the bone's sides, which a line followed along the
+    rows leaves. NaN where the bone is not seen."""
+    r0, r1, c0, c1 = box
+    ax = spacing[0]
+    ratio = math.log(ECHO_RATIO) / (DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)
+    near, far = (max(2, int(round(v / ax))) for v in BONE_SHADOW_MM)
+
+    def echo(c: int, lo: int, hi: int) -> int | None:
+        """The brightest row of column ``c`` in [lo, hi] if it is a bone's echo."""
+        lo, hi = max(r0 + far + 3, lo), min(r1 - 1 - near - 3, hi)
+        if hi < lo:
+            return None
+        k = lo + int(np.argmax(G[lo:hi + 1, c]))
+        above = _median(G[k - 3 - far: k - 2, c])
+        reach = min(far, r1 - 1 - (k + 3))
+        below = _median(G[k + 3: k + 4 + reach, c])
+        return k if G[k, c] >= above + ratio and below < SHADOW_RATIO * above else None
+
+    out = np.full(rows.shape, np.nan)
+    cs = np.flatnonzero(np.isfinite(rows))
+    cs = cs[(cs >= c0) & (cs < c1)]
+    if cs.size:  # echo() on every column of the line found, at once
+        y = np.rint(rows[cs]).astype(np.intp)
+        lo, hi = np.maximum(r0 + far + 3, y - 3), np.minimum(r1 - 1 - near - 3, y + 3)
+        w = np.arange(7)
+        idx = lo[:, None] + w[None, :]
+        val = np.where(idx <= hi[:, None], G[np.clip(idx, 0, G.shape[0] - 1), cs[:, None]],
+                       -np.inf)
+        k = lo + np.argmax(val, axis=1)
+        a_idx = k[:, None] - 3 - far + np.arange(far + 1)[None, :]
+        above = np.median(G[np.clip(a_idx, 0, G.shape[0] - 1), cs[:, None]], axis=1)
+        reach = np.minimum(far, r1 - 1 - (k + 3))
+        b_off = np.arange(far + 1)[None, :]
+        b_idx = k[:, None] + 3 + b_off
+        below = np.nanmedian(np.where(b_off <= reach[:, None],
+                                      G[np.clip(b_idx, 0, G.shape[0] - 1), cs[:, None]],
+                                      np.nan), axis=1)
+        good = (hi >= lo) & (G[k, cs] >= above + ratio) & (below < SHADOW_RATIO * above)
+        out[cs[good]] = k[good]
+    ok = np.isfinite(out)
+    ok = ndi.binary_closing(np.pad(ok, BONE_GAP + 1), np.ones(2 * BONE_GAP + 1, bool))[
+        BONE_GAP + 1: -BONE_GAP - 1] | ok
+    a, b = _longest_run_where(ok)
+    keep = np.zeros(ok.shape, bool)
+    keep[a:b] = True
+    out[~keep] = np.nan
+    seen = np.flatnonzero(np.isfinite(out))
+    if seen.size < 4:
+        return np.full(rows.shape, np.nan)
+    for step, start in ((-1, int(seen[0])), (+1, int(seen[-1]))):
+        back = [c for c in range(start, start - 6 * step, -step)
+                if 0 <= c < out.size and np.isfinite(out[c])]
+        y = float(out[start])
+        slope = (y - float(out[back[-1]])) / max(abs(back[-1] - start), 1)
+        c, miss = start + step, 0
+        while c0 <= c < c1 and miss <= BONE_GAP:
+            pred = y + slope
+            k = echo(c, int(math.floor(pred - BONE_SEARCH_ROWS)),
+                     int(math.ceil(pred + 4 + BONE_SEARCH_SLOPE * abs(slope))))
+            if k is not None:
+                out[c] = k
+                slope = 0.5 * slope + 0.5 * (k - y) / (miss + 1)
+                y, miss = float(k), 0
+            else:
+                y, miss = y + slope, miss + 1
+            c += step
+    return out
+
+
+TRACE_SEARCH_ROWS = 4  # a traced line's crest is looked for this far either side of its
+# predicted row (and its slope's worth, rows per column, more)
+TRACE_GAP = 8  # columns without its echo a trace steps over before it ends (as a line's extent)
+TRACE_SEED = 9  # columns about its strongest echo a trace starts from
+
+
+MULTIPLE_ROWS = 2  # rows either side of a shallower line's multiple a trace does not take
+
+
+def _multiples(lines: list, shape) -> np.ndarray:
+    """Where the probe face's multiple of the skin's and the fascia's echoes lies (the echo
+    sent back again by the face: at twice their depth below it, the scanner's frames' first
+    row): a (rows, columns) mask, MULTIPLE_ROWS either side of twice each of their edges'
+    depth (interpolated across the columns where an edge is not seen)."""
+    H, W = shape
+    mask = np.zeros((H, W), bool)
+    cols = np.arange(W)
+    for ln in lines:
+        if ln.kind not in ("skin", "superficial aponeurosis"):
+            continue
+        for e in (ln.top, ln.bottom):
+            ok = np.isfinite(e)
+            if ok.sum() < 2:
+                continue
+            r = 2.0 * (np.interp(cols, cols[ok], e[ok]) + 0.5) - 0.5  # depth (r + ½) doubled
+            for d in range(-MULTIPLE_ROWS, MULTIPLE_ROWS + 1):
+                rr = np.rint(r).astype(np.intp) + d
+                keep = (rr >= 0) & (rr < H)
+                mask[rr[keep], cols[keep]] = True
+    return mask
+
+
+def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int,
+                avoid: np.ndarray | None = None) -> np.ndarray:
+    """A band's crest (rows) traced column by column from where its echo is strongest along
+    the course it was found on (``crest``; TRACE_SEED columns about there), out to both
+    sides: the brightest row of ``S`` near where the trace so far predicts it (the row and
+    slope it reached), while its echo stands out of the tissue on both sides (the envelope
+    ``E`` there ECHO_RATIO × the mean beyond the band on each side, within ``reach`` rows) —
+    gaps of TRACE_GAP columns stepped over; rows ``avoid`` marks (the multiples of shallower
+    echoes, :func:`_multiples`) are taken only where no echo lies beside them. Where the
+    band bends away from the course it was found on (round a muscle's edge), the echo that
+    went on along that course is not taken for it."""
+    r0, r1, c0, c1 = box
+    out = crest.copy()
+    seen = np.flatnonzero(np.isfinite(crest))
+    if seen.size < 8:
+        return out
+    side = max(2, reach // 3)  # the band's half-width: the tissue is looked at beyond it
+
+    cum = np.concatenate([np.zeros((1, E.shape[1])), np.nancumsum(E, axis=0, dtype=np.float64)])
+
+    def mean(c: int, a: int, b: int) -> float:  # of E[a:b, c] (inside the image's rows)
+        return float((cum[b, c] - cum[a, c]) / (b - a))
+
+    def echo(c: int, lo: int, hi: int) -> int | None:
+        lo, hi = max(r0 + reach, lo), min(r1 - 1 - reach, hi)
+        if hi < lo:
+            return None
+        col = S[lo:hi + 1, c]
+        tries = [col]
+        if avoid is not None and avoid[lo:hi + 1, c].any():  # first away from the multiples
+            tries.insert(0, np.where(avoid[lo:hi + 1, c], -np.inf, col))
+        for v in tries:
+            if not np.isfinite(v).any():
+                continue
+            k = lo + int(np.argmax(v))
+            above = mean(c, k - reach, k - side)
+            below = mean(c, k + side + 1, k + reach + 1)
+            if E[k, c] >= ECHO_RATIO * max(above, below):
+                return k
+        return None
+
+    # from where its echo is strongest (over TRACE_SEED columns), out to both sides
+    at = np.where(np.isfinite(crest), np.rint(np.nan_to_num(crest)).astype(np.intp), 0)
+    strength = np.where(np.isfinite(crest), E[np.clip(at, 0, E.shape[0] - 1),
+                                              np.arange(crest.size)], 0.0)
+    strength = ndi.uniform_filter1d(np.nan_to_num(strength), TRACE_SEED, mode="constant")
+    best = int(seen[np.argmax(strength[seen])])
+    out = np.full(crest.shape, np.nan)
+    near = seen[np.abs(seen - best) <= TRACE_SEED // 2]
+    out[near] = crest[near]
+    for step in (-1, 1):
+        start = int(near[0] if step < 0 else near[-1])
+        y = float(out[start])
+        slope = float(np.polyfit(near, crest[near], 1)[0]) if near.size >= 3 else 0.0
+        c, miss = start + step, 0
+        while c0 <= c < c1 and miss <= TRACE_GAP:
+            pred = y + slope
+            k = echo(c, int(math.floor(pred - TRACE_SEARCH_ROWS - abs(slope))),
+                     int(math.ceil(pred + TRACE_SEARCH_ROWS + abs(slope))))
+            if k is not None:
+                out[c] = k
+                slope = 0.7 * slope + 0.3 * (k - y) / (miss + 1)
+                y, miss = float(k), 0
+            else:
+                y, miss = y + slope, miss + 1
+            c += step
+    return out
+
+
+def _smooth_arc(y: np.ndarray, spacing, sigma_mm: float = 0.5) -> np.ndarray:
+    """A line's rows per column smoothed along its own length (a Gaussian of ``sigma_mm`` of
+    arc on its columns' and rows' positions in mm), so that its steep parts are smoothed as
+    much as its level ones; NaN where it is not seen. Each run of columns on its own."""
+    out = np.full_like(y, np.nan)
+    fin = np.isfinite(y)
+    d = np.diff(np.concatenate([[0], fin.astype(np.int8), [0]]))
+    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+        x = np.arange(a, b) * spacing[1]
+        z = y[a:b] * spacing[0]
+        if b - a < 3:
+            out[a:b] = y[a:b]
+            continue
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(z)))])
+        grid = np.arange(0.0, arc[-1] + 1e-9, 0.05)
+        gx, gz = np.interp(grid, arc, x), np.interp(grid, arc, z)
+        s = sigma_mm / 0.05
+        gx = ndi.gaussian_filter1d(gx, s, mode="nearest")
+        gz = ndi.gaussian_filter1d(gz, s, mode="nearest")
+        order = np.argsort(gx, kind="stable")
+        out[a:b] = np.interp(x, gx[order], gz[order]) / spacing[0]
+    return out
+
+
+def _columns(sup, deep, box, column, deep_top=None):
     """The column measured at and the columns its median is over: ``column`` (±2), or the
-    central third of where both aponeuroses' inner edges are found."""
+    central third of where both aponeuroses' inner edges are found (the deep one's as
+    ``deep_top`` gives it, if given: where it was found before it was traced on)."""
     r0, r1, c0, c1 = box
     if column is not None:
         c = float(column)
@@ -1208,7 +1455,8 @@ def _columns(sup, deep, box, column):
         mid = (c0 + c1) / 2
         third = (c1 - c0) / 3
         return mid, np.arange(int(c0 + third), int(c1 - third))
-    both = np.flatnonzero(np.isfinite(sup[0].bottom) & np.isfinite(deep[0].top))
+    deep_top = deep[0].top if deep_top is None else deep_top
+    both = np.flatnonzero(np.isfinite(sup[0].bottom) & np.isfinite(deep_top))
     if both.size == 0:
         return (c0 + c1) / 2, np.arange(0)
     lo, hi = both.min(), both.max()
@@ -1315,7 +1563,8 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
             continue
         at = col
         if lower == "bone":  # over the bone: at its surface's shallowest point (its apex)
-            seen = np.flatnonzero(np.isfinite(lo.top))
+            # among the columns where the line above it is seen too
+            seen = np.flatnonzero(np.isfinite(lo.top) & np.isfinite(u.bottom))
             if seen.size == 0:
                 continue
             at = float(seen[np.argmin(lo.top[seen])])

@@ -394,7 +394,9 @@ def _rf_outline(data, poses, panorama, upper, lower, evidence: dict):
     return None if border is None else region_outline(RF_REGION, upper, border)
 
 
-OUTLINE_ALGORITHM = "csa 1.1"
+OUTLINE_ALGORITHM = "csa 1.1"  # 1.1: the rectus femoris's own deep border (rf_border), on
+# layers 1.2 (the bone down its sides, the deep aponeurosis where it bends: the vastus
+# intermedius over the whole femur)
 """The automatic outlines' version (:mod:`sarco_gui.analysis.csa` on the frames' boundaries
 by :mod:`sarco_gui.analysis.layers`; the rectus femoris's own border by
 :mod:`sarco_gui.analysis.rf_border` since 1.1); an outline proposed to a clinician carries
