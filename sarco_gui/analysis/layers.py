@@ -1300,21 +1300,34 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
     for step, start in ((-1, int(seen[0])), (+1, int(seen[-1]))):
         back = [c for c in range(start, start - 6 * step, -step)
                 if 0 <= c < out.size and np.isfinite(out[c])]
-        y = float(out[start])
-        slope = (y - float(out[back[-1]])) / max(abs(back[-1] - start), 1)
-        c, miss = start + step, 0
-        while c0 <= c < c1 and miss <= BONE_GAP:
-            pred = y + slope
-            k = echo(c, int(math.floor(pred - BONE_SEARCH_ROWS)),
-                     int(math.ceil(pred + 4 + BONE_SEARCH_SLOPE * abs(slope))))
-            if k is not None:
-                out[c] = k
-                slope = 0.5 * slope + 0.5 * (k - y) / (miss + 1)
-                y, miss = float(k), 0
-            else:
-                y, miss = y + slope, miss + 1
-            c += step
+        slope = (float(out[start]) - float(out[back[-1]])) / max(abs(back[-1] - start), 1)
+        _extend_trace(out, echo, start, step, slope, (c0, c1), BONE_GAP, (0.5, 0.5),
+                lambda pred, sl: (int(math.floor(pred - BONE_SEARCH_ROWS)),
+                                  int(math.ceil(pred + 4 + BONE_SEARCH_SLOPE * abs(sl)))))
     return out
+
+
+def _extend_trace(out: np.ndarray, echo, start: int, step: int, slope: float,
+                  cols: tuple[int, int], max_gap: int, mix: tuple[float, float],
+                  window) -> None:
+    """Extend a traced line (rows per column, ``out``) from column ``start`` in direction
+    ``step``: at each column the echo (``echo(c, lo, hi)``: a row or None) is looked for in
+    ``window(predicted row, slope)``; found, it is taken and the slope updated (``mix``: the
+    weights of the old slope and of the step's); not found, the prediction runs on, up to
+    ``max_gap`` columns."""
+    c0, c1 = cols
+    y = float(out[start])
+    c, miss = start + step, 0
+    while c0 <= c < c1 and miss <= max_gap:
+        pred = y + slope
+        k = echo(c, *window(pred, slope))
+        if k is not None:
+            out[c] = k
+            slope = mix[0] * slope + mix[1] * (k - y) / (miss + 1)
+            y, miss = float(k), 0
+        else:
+            y, miss = y + slope, miss + 1
+        c += step
 
 
 TRACE_SEARCH_ROWS = 4  # a traced line's crest is looked for this far either side of its
@@ -1401,20 +1414,10 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
     out[near] = crest[near]
     for step in (-1, 1):
         start = int(near[0] if step < 0 else near[-1])
-        y = float(out[start])
         slope = float(np.polyfit(near, crest[near], 1)[0]) if near.size >= 3 else 0.0
-        c, miss = start + step, 0
-        while c0 <= c < c1 and miss <= TRACE_GAP:
-            pred = y + slope
-            k = echo(c, int(math.floor(pred - TRACE_SEARCH_ROWS - abs(slope))),
-                     int(math.ceil(pred + TRACE_SEARCH_ROWS + abs(slope))))
-            if k is not None:
-                out[c] = k
-                slope = 0.7 * slope + 0.3 * (k - y) / (miss + 1)
-                y, miss = float(k), 0
-            else:
-                y, miss = y + slope, miss + 1
-            c += step
+        _extend_trace(out, echo, start, step, slope, (c0, c1), TRACE_GAP, (0.7, 0.3),
+                lambda pred, sl: (int(math.floor(pred - TRACE_SEARCH_ROWS - abs(sl))),
+                                  int(math.ceil(pred + TRACE_SEARCH_ROWS + abs(sl)))))
     return out
 
 
