@@ -57,6 +57,7 @@ log = logging.getLogger("sarco_gui.selftest")
 PREFIX = "sarco-gui self-test"
 SCAN_TIMEOUT_S = 300.0  # the short scan takes 10 – 20 s; a loaded PC gets ample room
 THETA_DEG = (-5.0, 0.0)  # the sweep's range: a short scan, every step of the real one
+SCAN_Z_MM = 25.0  # the scan plane near the linear guide's home: 1 s of travel, not 7.5 s
 DEVICES = ("motion controller", "force/torque sensor", "depth camera", "ultrasound")
 # The firmware twins are reached through pseudo-terminals where the system has them (POSIX);
 # elsewhere (Windows) through the in-memory link — the same drivers and bytes, no pyserial —
@@ -72,7 +73,8 @@ def self_test_config(workdir: Path):
     """The built-in configuration (not the saved settings, not a ``--config`` file) with every
     device the twin on its faithful link, a short sweep, and a calibration file that does not
     exist in ``workdir`` — so the scan runs with the twin's own calibration from
-    ``resources/``, as on a freshly installed machine."""
+    ``resources/``, as on a freshly installed machine. The scan plane is near the guide's
+    home (:data:`SCAN_Z_MM`): the z move is tested, its length is not the point."""
     from sarco_gui.config import Config  # noqa: PLC0415
 
     cfg = Config()
@@ -83,6 +85,7 @@ def self_test_config(workdir: Path):
                                     sim_link="pty" if HAS_PTY else "memory"),
         scan=dataclasses.replace(cfg.scan, theta_start_deg=THETA_DEG[0],
                                  theta_end_deg=THETA_DEG[1]),
+        capture=dataclasses.replace(cfg.capture, scan_z_mm=SCAN_Z_MM),
         calibration=dataclasses.replace(cfg.calibration,
                                         file=str(workdir / "no-calibration.toml")))
 
