@@ -67,9 +67,10 @@ def test_the_scan_process_log_records_reach_this_process(tmp_path):
 
 def test_a_scan_process_log_reaches_this_process_while_it_runs(tmp_path):
     """The records of a whole (short) scan: sent by the child's sender thread as it goes."""
-    cfg = fast_twin(Config())
-    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-10.0,
-                                                            theta_end_deg=0.0))
+    cfg = fast_twin(Config())  # 3° of sweep, the scan plane near the guide's home: short
+    cfg = dataclasses.replace(cfg, scan=dataclasses.replace(cfg.scan, theta_start_deg=-3.0,
+                                                            theta_end_deg=0.0),
+                              capture=dataclasses.replace(cfg.capture, scan_z_mm=25.0))
     got: list[logging.LogRecord] = []
     ends: list[str] = []
 
@@ -79,6 +80,8 @@ def test_a_scan_process_log_reaches_this_process_while_it_runs(tmp_path):
 
     keep = Keep(logging.INFO)
     logger = logging.getLogger("sarco_gui")
+    level = logger.level  # INFO here whichever test ran before (one that set up logging, or none)
+    logger.setLevel(logging.INFO)
     logger.addHandler(keep)
     try:
         la = ScanLauncher(cfg, tmp_path, speed=None, subscribers=[
@@ -88,6 +91,7 @@ def test_a_scan_process_log_reaches_this_process_while_it_runs(tmp_path):
         assert not la.running()
     finally:
         logger.removeHandler(keep)
+        logger.setLevel(level)
     assert ends == ["done"]
     child = [r.getMessage() for r in got if r.processName == "sarco-scan"]
     assert any("Sweep → Retract" in m for m in child), child
