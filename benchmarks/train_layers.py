@@ -63,8 +63,22 @@ their lower edges, on the training images (:func:`choose_edges`). ("steep", 1.0,
 rule of layers 1.1."""
 
 
+class PairTable:
+    """An image's :func:`layers.pair_texture` for every pair of its candidates, computed once
+    (``pair(i, j)`` as :class:`layers.Texture`'s)."""
+
+    def __init__(self, cands):
+        t = L.texture(cands)
+        n = len(cands.lines)
+        self.table = {(i, j): L.pair_texture(t, i, j) for i in range(n) for j in range(i + 1, n)}
+
+    def pair(self, i: int, j: int) -> list[float]:
+        return self.table[i, j]
+
+
 def labelled_candidates():
-    """Per image: (name, group, candidate features, sup labels, deep labels, edge table).
+    """Per image: (name, group, candidate features, sup labels, deep labels, edge table,
+    pair texture table).
 
     The edge table (None where the mask's aponeuroses have no candidate or no reference) is
     (errors, reference): for every rule of EDGE_GRID for the deep aponeurosis' upper edge
@@ -98,7 +112,7 @@ def labelled_candidates():
         if ref is not None and None not in nearest:
             table = (_edge_table(img, box, C, nearest, ref[0]), ref[0])
         out.append((f.stem, str(img.shape), [c.features for c in C.lines], labels[0],
-                    labels[1], table))
+                    labels[1], table, PairTable(C)))
     return out
 
 
@@ -157,7 +171,7 @@ def choose_edges(data, idx) -> dict:
 def _sup_xy(data, idx):
     X, y, who = [], [], []
     for k in idx:
-        _, _, feats, sup, _, _ = data[k]
+        _, _, feats, sup, _, _, _ = data[k]
         for f, s in zip(feats, sup, strict=True):
             X.append(L.sup_features(f))
             y.append(s)
@@ -168,12 +182,12 @@ def _sup_xy(data, idx):
 def _deep_xy(data, idx):
     X, y, who = [], [], []
     for k in idx:
-        _, _, feats, sup, deep, _ = data[k]
+        _, _, feats, sup, deep, _, tex = data[k]
         for i, s in enumerate(sup):
             if not s:
                 continue
             for j in range(i + 1, len(feats)):
-                X.append(L.deep_features(feats, i, j))
+                X.append(L.deep_features(feats, i, j, tex))
                 y.append(deep[j])
                 who.append(k)
     return np.array(X), np.array(y), np.array(who)
@@ -211,8 +225,8 @@ def score(data, idx, model) -> dict[int, tuple[bool, bool]]:
     """Per image: (superficial right, both right) when the model picks."""
     out = {}
     for k in idx:
-        _, _, feats, sup, deep, _ = data[k]
-        i, j, _, _ = L.pick_pair(feats, model)
+        _, _, feats, sup, deep, _, tex = data[k]
+        i, j, _, _ = L.pick_pair(feats, model, tex)
         out[k] = (i is not None and sup[i], i is not None and j is not None and sup[i]
                   and deep[j])
     return out

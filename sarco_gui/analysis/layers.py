@@ -48,10 +48,12 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.2"  # 1.2 (images of any scanner; the scanner's own frames unchanged): the
-# region's rows not cut off at dark tissue, band edges by the rule chosen on the dev set (the
-# model's "edges"). 1.1: the skin line kept over the whole contact (its echo judged against
-# the tissue below it only); 1.0 trimmed it where the face and the skin beside it are bright
+ALGORITHM = "layers 1.3"  # 1.3 (images of any scanner; the scanner's own frames unchanged): the
+# deep aponeurosis chosen with the texture's change across it (the fascicles' orientation in
+# the muscle above against the tissue below, :func:`pair_texture`). 1.2: the region's rows not
+# cut off at dark tissue, band edges by the rule chosen on the dev set (the model's "edges").
+# 1.1: the skin line kept over the whole contact (its echo judged against the tissue below it
+# only); 1.0 trimmed it where the face and the skin beside it are bright
 OPERATOR = f"auto ({ALGORITHM})"
 """The operator name the algorithm's measurements carry in a measurement book."""
 
@@ -492,9 +494,13 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
 FEATURES = ("strength", "rank", "depth", "index", "n_above_strong", "coverage", "run", "slope",
             "brightness", "above", "below", "sd_above", "sd_below", "width", "straightness")
 SUP_FEATURES = list(FEATURES)
+TEXTURE_FEATURES = ["tilt_between", "tilt_below", "tilt_change", "level_change",
+                    "orientation_change", "grey_below", "sd_below"]
+"""The texture across a candidate deep aponeurosis (:func:`pair_texture`), the generic path's
+deep classifier's last numbers (the scanner-frame path's ``"scan_deep"`` reads the first 35)."""
 DEEP_FEATURES = ([f"sup_{k}" for k in FEATURES] + list(FEATURES)
                  + ["gap", "strong_between", "relative_strength", "slope_difference",
-                    "index_difference"])
+                    "index_difference"] + TEXTURE_FEATURES)
 MODEL_PATH = Path(__file__).with_name("layers_model.json")
 MIN_PROBABILITY = 0.05  # below this the best candidate is "not found", not a guess
 MIN_STRENGTH = 0.2
@@ -506,13 +512,91 @@ def sup_features(f: dict) -> list[float]:
     return [float(f[k]) for k in FEATURES]
 
 
-def deep_features(feats: list[dict], i: int, j: int) -> list[float]:
+def deep_features(feats: list[dict], i: int, j: int, texture=None) -> list[float]:
+    """The pair's numbers: the superficial candidate's, the deep one's, their relations, and
+    (``texture``: the image's :class:`Texture`, or anything whose ``pair(i, j)`` gives those
+    numbers) the texture across the deep one."""
     a, b = feats[i], feats[j]
     between = sum(feats[k]["strength"] > 0.5 for k in range(i + 1, j))
-    return (sup_features(a) + sup_features(b)
-            + [b["depth"] - a["depth"], float(between),
-               b["strength"] / max(a["strength"], 1e-3), b["slope"] - a["slope"],
-               float(j - i)])
+    out = (sup_features(a) + sup_features(b)
+           + [b["depth"] - a["depth"], float(between),
+              b["strength"] / max(a["strength"], 1e-3), b["slope"] - a["slope"],
+              float(j - i)])
+    if texture is not None:
+        out += texture.pair(i, j)
+    return out
+
+
+TEXTURE_PRESMOOTH = 1.5  # working px: the grey smoothed before its gradient (speckle's grain)
+TEXTURE_WINDOW = 5.0  # working px: the structure tensor's window (a few fascicles wide)
+TEXTURE_GAP = 0.03  # of the region's height: the tissue this far from a line is not the line
+TEXTURE_REACH = 0.15  # of the height: at most this much tissue below a line is compared
+
+
+@dataclass(frozen=True)
+class Texture:
+    """The working copy's local orientation, for the tissue between and below lines:
+    column-wise cumulative sums (one more row than the image, from 0) of the structure
+    tensor's doubled-angle components (``cos2``: (Jxx − Jyy)/(Jxx + Jyy), 1 where the grey
+    changes along the rows, −1 across them — a horizontal line; ``sin2``: 2Jxy/(Jxx + Jyy),
+    its sign the tilt of oblique streaks such as fascicles), of the grey and of its square."""
+
+    sums: dict
+    lines: list  # the candidates' crest rows (working rows per working column)
+
+    def pair(self, i: int, j: int) -> list[float]:
+        return pair_texture(self, i, j)
+
+
+def texture(cands: Candidates) -> Texture:
+    work = cands.work.astype(np.float64)
+    g = ndi.gaussian_filter(work, TEXTURE_PRESMOOTH)
+    gy, gx = ndi.sobel(g, 0), ndi.sobel(g, 1)
+    jxx = ndi.gaussian_filter(gx * gx, TEXTURE_WINDOW)
+    jyy = ndi.gaussian_filter(gy * gy, TEXTURE_WINDOW)
+    jxy = ndi.gaussian_filter(gx * gy, TEXTURE_WINDOW)
+    tr = jxx + jyy + 1e-9
+    zero = np.zeros((1, work.shape[1]))
+    sums = {k: np.vstack([zero, np.cumsum(a, axis=0)]) for k, a in
+            (("cos2", (jxx - jyy) / tr), ("sin2", 2 * jxy / tr), ("grey", work),
+             ("grey2", work * work))}
+    return Texture(sums, [c.rows for c in cands.lines])
+
+
+def _band_mean(t: Texture, lo: np.ndarray, hi: np.ndarray, key: str) -> float:
+    """The mean of ``key`` over the rows [lo, hi) of every column (0 where none)."""
+    s = t.sums[key]
+    h = s.shape[0] - 1
+    lo = np.clip(np.rint(lo).astype(np.intp), 0, h)
+    hi = np.clip(np.rint(hi).astype(np.intp), 0, h)
+    n = hi - lo
+    ok = n > 0
+    if not ok.any():
+        return 0.0
+    cols = np.arange(s.shape[1])
+    return float((s[hi, cols] - s[lo, cols])[ok].sum() / n[ok].sum())
+
+
+def pair_texture(t: Texture, i: int, j: int) -> list[float]:
+    """The texture across line ``j`` as the deep aponeurosis of line ``i`` (TEXTURE_FEATURES):
+    the orientation of the tissue between the two (the muscle: its fascicles) and of the
+    tissue below ``j`` (as deep as the muscle is thick, at most TEXTURE_REACH of the height),
+    their differences, and the grey level and grey SD below against between. An aponeurosis
+    ends the muscle's fascicles (another muscle's, or none, below it); an intramuscular
+    septum runs inside one texture."""
+    ri, rj = t.lines[i], t.lines[j]
+    h = t.sums["grey"].shape[0] - 1
+    gap = max(3, int(TEXTURE_GAP * h))
+    reach = max(2 * gap, min(float(np.median(rj - ri)), TEXTURE_REACH * h))
+    v = {}
+    for where, lo, hi in (("m", ri + gap, rj - gap), ("b", rj + gap, rj + gap + reach)):
+        for key in ("cos2", "sin2", "grey", "grey2"):
+            v[where + key] = _band_mean(t, lo, hi, key)
+    sd_m = math.sqrt(max(v["mgrey2"] - v["mgrey"] ** 2, 0.0))
+    sd_b = math.sqrt(max(v["bgrey2"] - v["bgrey"] ** 2, 0.0))
+    d_sin, d_cos = v["msin2"] - v["bsin2"], v["mcos2"] - v["bcos2"]
+    return [v["msin2"], v["bsin2"], d_sin, d_cos, math.hypot(d_sin, d_cos),
+            v["bgrey"] / (v["mgrey"] + 1e-3), sd_b / (sd_m + 1e-3)]
 
 
 @lru_cache(maxsize=1)
@@ -577,13 +661,15 @@ def _complete_trees(model: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
     return out
 
 
-def pick_pair(feats: list[dict], model: dict | None = None
+def pick_pair(feats: list[dict], model: dict | None = None, texture=None
               ) -> tuple[int | None, int | None, float, float]:
     """The candidates that are the superficial and the deep aponeurosis (None: not found),
     and the model's probability for each: the likeliest superficial one, then the likeliest
     deep one below it. (Choosing the pair jointly, by the product of the probabilities over
     the two likeliest superficial candidates, was tried: 5-fold +1 %, leave-one-scanner-out
-    −2 %, within the noise; the simpler rule stays.)"""
+    −2 %, within the noise; the simpler rule stays.) ``texture``: the image's
+    :class:`Texture`, or a callable giving it (computed only when a deep one is looked for),
+    for the deep classifier's texture numbers."""
     model = model or load_model()
     if not feats:
         return None, None, 0.0, 0.0
@@ -594,8 +680,10 @@ def pick_pair(feats: list[dict], model: dict | None = None
         return None, None, float(ps[i]), 0.0
     if i == len(feats) - 1:
         return i, None, float(ps[i]), 0.0
+    if callable(texture):
+        texture = texture()
     pd = np.where(faint[i + 1:], 0.0, _ensemble(model["deep"], [
-        deep_features(feats, i, j) for j in range(i + 1, len(feats))]))
+        deep_features(feats, i, j, texture) for j in range(i + 1, len(feats))]))
     j = int(np.argmax(pd))
     if pd[j] < MIN_PROBABILITY:
         return i, None, float(ps[i]), float(pd[j])
@@ -606,7 +694,7 @@ def _classify(cands: Candidates, model: dict | None) -> list[tuple[str, Candidat
     """(kind, candidate, probability) of the lines found: the superficial and the deep
     aponeurosis the model picks, a skin line above them, the others as plain lines."""
     feats = [c.features for c in cands.lines]
-    i, j, ps, pd = pick_pair(feats, model)
+    i, j, ps, pd = pick_pair(feats, model, lambda: texture(cands))
     out = []
     h = cands.work.shape[0]
     for k, c in enumerate(cands.lines):
