@@ -549,17 +549,24 @@ class Texture:
 
 
 def texture(cands: Candidates) -> Texture:
-    work = cands.work.astype(np.float64)
-    g = ndi.gaussian_filter(work, TEXTURE_PRESMOOTH)
-    gy, gx = ndi.sobel(g, 0), ndi.sobel(g, 1)
-    jxx = ndi.gaussian_filter(gx * gx, TEXTURE_WINDOW)
-    jyy = ndi.gaussian_filter(gy * gy, TEXTURE_WINDOW)
-    jxy = ndi.gaussian_filter(gx * gy, TEXTURE_WINDOW)
-    tr = jxx + jyy + 1e-9
+    """The structure tensor (Sobel gradients of the grey smoothed by TEXTURE_PRESMOOTH,
+    averaged over a Gaussian window of TEXTURE_WINDOW; OpenCV, mirrored borders) of the
+    working copy, as :class:`Texture`."""
+    import cv2  # noqa: PLC0415 - a heavy import, only when frames are analysed
+
+    work = np.ascontiguousarray(cands.work, np.float32)
+    blur = {"borderType": cv2.BORDER_REFLECT}
+    g = cv2.GaussianBlur(work, (0, 0), TEXTURE_PRESMOOTH, **blur)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3, **blur)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3, **blur)
+    jxx, jyy, jxy = (cv2.GaussianBlur(a, (0, 0), TEXTURE_WINDOW, **blur)
+                     for a in (gx * gx, gy * gy, gx * gy))
+    tr = jxx.astype(np.float64) + jyy + 1e-9
+    grey = work.astype(np.float64)
     zero = np.zeros((1, work.shape[1]))
     sums = {k: np.vstack([zero, np.cumsum(a, axis=0)]) for k, a in
-            (("cos2", (jxx - jyy) / tr), ("sin2", 2 * jxy / tr), ("grey", work),
-             ("grey2", work * work))}
+            (("cos2", (jxx - jyy) / tr), ("sin2", 2 * jxy / tr), ("grey", grey),
+             ("grey2", grey * grey))}
     return Texture(sums, [c.rows for c in cands.lines])
 
 

@@ -184,3 +184,39 @@ def test_the_edge_rules_place_a_band_s_edges_where_its_grey_falls():
         _, top, bot = layers._edges(S, crest, 0.5, rule)
         assert abs(np.nanmedian(top) - 59.5) <= 1.0, rule
         assert abs(np.nanmedian(bot) - 67.5) <= 1.0, rule
+
+
+def _texture_of(img: np.ndarray, lines: list[float]):
+    """layers.Texture of a 256-column image whose candidates are straight lines at these rows
+    (a stand-in for layers.candidates, so the texture numbers are tested on their own)."""
+    work = img.astype(np.float32)
+    cands = [layers.Candidate(np.full(work.shape[1], float(r)), np.ones(work.shape[1]), 1.0,
+                              0.0, float(r)) for r in lines]
+    return layers.texture(layers.Candidates(work, work, 1.0, cands))
+
+
+def test_the_texture_across_a_line_tells_an_aponeurosis_from_a_septum():
+    """layers 1.3: a muscle of oblique streaks (fascicles rising to the right) from row 40 to
+    row 200 over tissue of streaks sloping the other way: the texture changes across the line
+    at 200 (an aponeurosis), not across one at 120 inside the muscle (a septum)."""
+    rng = np.random.default_rng(3)
+    from scipy.ndimage import gaussian_filter
+
+    y, x = np.mgrid[0:300, 0:256]
+    up = np.sin((x - 0.6 * y) * 0.5 + rng.uniform(0, 6))  # streaks rising to the right
+    down = np.sin((x + 0.6 * y) * 0.5 + rng.uniform(0, 6))
+    img = np.where(y < 200, up, down) * 40 + 100 + gaussian_filter(rng.normal(size=y.shape), 1)
+    img[38:42] = img[118:122] = img[198:202] = 230.0  # the lines
+    t = _texture_of(img, [40, 120, 200])
+    names = layers.TEXTURE_FEATURES
+    septum = dict(zip(names, t.pair(0, 1), strict=True))
+    apo = dict(zip(names, t.pair(0, 2), strict=True))
+    assert apo["orientation_change"] > 0.5 > septum["orientation_change"] + 0.3
+    assert np.sign(apo["tilt_between"]) == -np.sign(apo["tilt_below"])  # streaks mirrored
+    # the generic model reads these numbers; the scanner frames' classifier does not
+    m = layers.load_model()
+    n = len(layers.DEEP_FEATURES)
+    assert max(max(tr["feature"]) for tr in m["deep"]["trees"]) < n
+    assert m["features"]["deep"][-len(names):] == names
+    assert len(layers.deep_features([{k: 0.5 for k in layers.FEATURES}] * 2, 0, 1)) == 35
+    assert len(layers.deep_features([{k: 0.5 for k in layers.FEATURES}] * 2, 0, 1, t)) == n
