@@ -9,9 +9,11 @@ superficial (deep) aponeurosis when its crest runs within max(3 px, 2.5 % of the
 the mask's uppermost (second) component, in working-copy pixels. Two gradient-boosted tree
 ensembles (scikit-learn, needed here only, not at run time) are trained: one scores each
 candidate as the superficial aponeurosis; one scores each candidate below a chosen superficial
-one as its deep aponeurosis, with the pair's relations as features. The trees are written as
-plain arrays to ``sarco_gui/analysis/layers_model.json`` and evaluated with numpy at run time
-(``sarco_gui.analysis.layers``), so no pickled object crosses library versions. The model also
+one as its deep aponeurosis, with the pair's relations and the texture across the candidate
+(``layers.pair_texture``, precomputed per image: :class:`PairTable`) as features. The trees
+are written as plain arrays to ``sarco_gui/analysis/layers_model.json`` and evaluated with
+numpy at run time (``sarco_gui.analysis.layers``), so no pickled object crosses library
+versions. The model also
 carries the edge rule (``"edges"``: one of EDGE_GRID for the bands' upper edges, one for their
 lower edges), chosen on the same training images as the trees (:func:`choose_edges`), so a
 cross-validated model has chosen it without its held-out images; and the scanner-frame path's

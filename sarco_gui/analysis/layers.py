@@ -15,8 +15,10 @@ real images are in ``docs/measurement.md``; in short:
    column by column within a narrow band, so curved lines are tracked, and trimmed to where
    its evidence stands out.
 4. **Which line is which.** Lines are ordered by depth; the skin is a line at the top of the
-   region, the aponeuroses the strong, long lines below it.  Nothing is assumed of the depth,
-   the spacing, or the number of layers.
+   region, the aponeuroses the strong, long lines below it (a boosted-tree classifier on each
+   line's numbers; for the deep aponeurosis also the texture across it: the fascicles'
+   orientation in the muscle above against the tissue below, :func:`pair_texture`). Nothing
+   is assumed of the depth, the spacing, or the number of layers.
 5. **Inner edges** are placed on the full-resolution image: the steepest fall of the band's
    grey profile from its crest toward the tissue beside it, to a fraction of a pixel.
 6. **The scanner's own frames** (``scan_subject``): what is true of our device is used — the

@@ -29,7 +29,7 @@ def test_the_bundled_real_images_are_there():
 
 def test_muscle_thickness_on_real_images_matches_the_masks():
     """max(5 px, 3 %) of the mask-derived inner-edge distance, as the issue's target; the
-    whole dev set passes 88 % with the shipped model (in-sample; 80 % 5-fold), these at least
+    whole dev set passes 89 % with the shipped model (in-sample; 82 % 5-fold), these at least
     9 of 11."""
     passed = []
     for path in REAL:
