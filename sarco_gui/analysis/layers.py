@@ -113,6 +113,8 @@ class Analysis:
     echo_intensity: float | None  # mean grey (0–255) of the muscle between the aponeuroses
     spacing_mm: tuple[float, float] | None  # (axial, lateral) mm per pixel, if known
     notes: tuple[str, ...] = field(default=())
+    rf_border_searched: bool = False  # the scanner's thigh frames: the rectus femoris's own
+    # deep border was looked for (its lines are of kind RF_BORDER; none: not seen)
 
     @property
     def echo_intensity_fat_corrected(self) -> float | None:
@@ -1010,6 +1012,7 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
 
 
 BLOCK_CONTRAST = 0.5
+BLOCK_INSIDE = (0.25, 0.75)
 """A phantom's inclusion is seen where the grey between its surfaces exceeds the gel's above it
 by at least this fraction of its contrast where it is clearest (see _block_extent)."""
 
@@ -1031,7 +1034,7 @@ def _block_extent(S: np.ndarray, lines: list) -> list:
     a, b = float(np.nanmedian(sup.crest)), float(np.nanmedian(deep.crest))
     rr = np.arange(H)[:, None]
     gap = b - a
-    inside = (rr > a + 0.25 * gap) & (rr < b - 0.25 * gap)
+    inside = (rr > a + BLOCK_INSIDE[0] * gap) & (rr < a + BLOCK_INSIDE[1] * gap)
     above = (rr < a - 0.1 * gap) & (rr > a - 0.6 * gap)
     Sf = np.where(np.isfinite(S), S, np.nan)
     inside, above = inside[:, 0], above[:, 0]
@@ -1108,6 +1111,8 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                  Line(ln.kind, ln.crest, _smooth_along(ln.top), _smooth_along(ln.bottom),
                       ln.strength, ln.coverage) for ln in _block_extent(S, lines)]
     by_kind = {ln.kind: (ln, p) for ln, (_, _, p) in zip(lines, classified, strict=True)}
+    if scan and not phantom:
+        lines += _rf_border_lines(img, by_kind, spacing)
     sup = by_kind.get("superficial aponeurosis")
     deep = by_kind.get("deep aponeurosis")
     col, cols = _columns(sup, deep, box, column)
@@ -1125,7 +1130,30 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             rr = np.arange(H)[:, None]
             inside = (rr > a[ok][None, :]) & (rr < b[ok][None, :])
             echo = float(img[:, cols[ok]][inside].mean())
-    return Analysis((H, W), box, tuple(lines), muscle, fat, echo, spacing)
+    return Analysis((H, W), box, tuple(lines), muscle, fat, echo, spacing,
+                    rf_border_searched=scan and not phantom)
+
+
+RF_BORDER = "rectus femoris border"
+
+
+def _rf_border_lines(img, by_kind, spacing) -> list[Line]:
+    """The scanner's thigh frames: the rectus femoris's own deep border(s) between the fascia
+    and the deep aponeurosis (:func:`sarco_gui.analysis.rf_frame.rf_borders`), as lines of
+    kind RF_BORDER (their crest only: the border's echo, row per column)."""
+    from sarco_gui.analysis.rf_frame import MIN_Z, rf_borders  # noqa: PLC0415
+
+    sup, deep = by_kind.get("superficial aponeurosis"), by_kind.get("deep aponeurosis")
+    if sup is None or deep is None:
+        return []
+    W = img.shape[1]
+    out = []
+    for b in rf_borders(img, sup[0].bottom, deep[0].top, spacing):
+        none = np.full(W, np.nan)
+        # strength: its median ridge z relative to twice the threshold (1: that or more)
+        out.append(Line(RF_BORDER, b.rows, none, none.copy(),
+                        min(1.0, b.median_z / (2 * MIN_Z)), float(np.isfinite(b.rows).mean())))
+    return out
 
 
 def _columns(sup, deep, box, column):
@@ -1245,6 +1273,11 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
         u, lo = analysis.line(upper), analysis.line(lower)
         if u is None or lo is None:
             continue
+        if site == "rectus femoris" and analysis.rf_border_searched:
+            rf = _rf_site(analysis, u, lo)
+            if rf is not None:
+                out.append(rf)
+            continue
         at = col
         if lower == "bone":  # over the bone: at its surface's shallowest point (its apex)
             seen = np.flatnonzero(np.isfinite(lo.top))
@@ -1258,3 +1291,50 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
             analysis.muscle.confidence
         out.append(SiteLine(site, (float(at), a), (float(at), b), conf))
     return out
+
+
+RF_MIN_COLUMNS = 5
+"""The rectus femoris is measured where it lies on the deep aponeurosis over at least this
+many columns."""
+
+
+def _rf_site(analysis: Analysis, fascia: Line, deep: Line) -> SiteLine | None:
+    """The rectus femoris site: where the rectus femoris lies on the deep aponeurosis, from
+    the fascia's lower edge to the aponeurosis's upper edge, at its thickest column. It lies
+    there beyond its borders' lower ends: right of a border that descends toward the higher
+    columns, left of one that rises (:mod:`sarco_gui.analysis.rf_frame`). No border seen: no
+    rectus femoris told from the vasti beside it ("not found"); two that do not enclose a
+    part of the aponeurosis: none either."""
+    W = analysis.shape[1]
+    lo, hi = 0, W  # [lo, hi): the columns where it lies on the aponeurosis
+    borders = [ln for ln in analysis.lines if ln.kind == RF_BORDER]
+    if not borders:
+        return None
+    for b in borders:
+        seen = np.flatnonzero(np.isfinite(b.crest))
+        if seen.size < 2:
+            return None
+        descending = b.crest[seen[-1]] > b.crest[seen[0]]
+        if descending:
+            lo = max(lo, int(seen[-1]) + 1)
+        else:
+            hi = min(hi, int(seen[0]))
+    both = np.isfinite(fascia.bottom) & np.isfinite(deep.top)
+    cols = np.arange(W)
+    run = both & (cols >= lo) & (cols < hi)
+    a, b = _longest_run_where(run)
+    if b - a < RF_MIN_COLUMNS:
+        return None
+    # its thickest column: the vertex of a parabola fitted to the thickness over the run (the
+    # maximum of the noisy thickness itself would pick its noise)
+    x = np.arange(a, b, dtype=float)
+    c2, c1, _ = np.polyfit(x - x.mean(), (deep.top - fascia.bottom)[a:b], 2)
+    vertex = x.mean() - c1 / (2 * c2) if c2 < 0 else x.mean()
+    k = int(round(min(max(vertex, a + 2), b - 3)))
+    lo_c, hi_c = max(a, k - 2), min(b, k + 3)
+    up, dn = fascia.bottom[lo_c:hi_c], deep.top[lo_c:hi_c]
+    ua, lb = float(np.median(up)), float(np.median(dn))
+    if lb <= ua:
+        return None
+    return SiteLine("rectus femoris", (float(k), ua), (float(k), lb),
+                    analysis.muscle.confidence)
