@@ -1011,8 +1011,43 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
     return out
 
 
+SURFACE_DEGREE = 2
+SURFACE_MIN_ECHO = 0.3  # of the surface's columns: fewer with its echo seen, and it is
+# followed as any line (_smooth_along)
+
+
+def _smooth_surface(y: np.ndarray, echo: np.ndarray | None) -> np.ndarray:
+    """A phantom surface's edge along its columns: where its specular echo is seen over
+    enough of them (``echo``), a polynomial of SURFACE_DEGREE fitted there (by least squares,
+    refitted twice without the columns farther than SMOOTH_REJECT robust SDs from it) and
+    carried over the columns from its first to its last seen — a block's surface is a smooth
+    arc, and where it tilts from the beam its echo fades into the speckle and its edges
+    follow the speckle; else :func:`_smooth_along`."""
+    x = np.flatnonzero(np.isfinite(y))
+    if echo is None or x.size < 16:
+        return _smooth_along(y)
+    xe = x[echo[x]]
+    if xe.size < max(16, SURFACE_MIN_ECHO * x.size):
+        return _smooth_along(y)
+    xm, xs = xe.mean(), max(float(np.ptp(xe)), 1.0)
+    u = (xe - xm) / xs
+    keep = np.ones(xe.size, bool)
+    for _ in range(3):
+        coef = np.polyfit(u[keep], y[xe[keep]], SURFACE_DEGREE)
+        r = y[xe] - np.polyval(coef, u)
+        sd = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-3
+        new = np.abs(r) <= SMOOTH_REJECT * max(sd, 0.15)
+        if new.sum() < 8 or (new == keep).all():
+            break
+        keep = new
+    out = np.full_like(y, np.nan)
+    cols = np.arange(x[0], x[-1] + 1)
+    out[cols] = np.polyval(coef, (cols - xm) / xs)
+    return out
+
+
 BLOCK_CONTRAST = 0.5
-BLOCK_INSIDE = (0.25, 0.75)
+BLOCK_INSIDE = (0.06, 0.2)
 """A phantom's inclusion is seen where the grey between its surfaces exceeds the gel's above it
 by at least this fraction of its contrast where it is clearest (see _block_extent)."""
 
@@ -1020,9 +1055,10 @@ by at least this fraction of its contrast where it is clearest (see _block_exten
 def _block_extent(S: np.ndarray, lines: list) -> list:
     """A phantom's block (its upper and lower surfaces: the superficial and deep lines) ends
     where its inside stops differing from the gel over it: its surfaces' lines are kept over
-    the longest run of columns where the grey between them (the middle half of the rows
-    between their median depths) is brighter than the gel above the upper surface by more
-    than BLOCK_CONTRAST of that contrast where it is clearest."""
+    the longest run of columns where the grey just under the upper surface (BLOCK_INSIDE of
+    the block's thickness below its crest) is brighter than the gel above it by more than
+    BLOCK_CONTRAST of that contrast where it is clearest. (Just under it: an end face
+    leaning from the beam ends the middle of the block short of the corner.)"""
     kinds = [ln.kind for ln in lines]
     if "superficial aponeurosis" not in kinds or "deep aponeurosis" not in kinds:
         return lines
@@ -1032,16 +1068,24 @@ def _block_extent(S: np.ndarray, lines: list) -> list:
     if not (np.isfinite(sup.crest).any() and np.isfinite(deep.crest).any()):
         return lines
     a, b = float(np.nanmedian(sup.crest)), float(np.nanmedian(deep.crest))
-    rr = np.arange(H)[:, None]
     gap = b - a
-    inside = (rr > a + BLOCK_INSIDE[0] * gap) & (rr < a + BLOCK_INSIDE[1] * gap)
-    above = (rr < a - 0.1 * gap) & (rr > a - 0.6 * gap)
-    Sf = np.where(np.isfinite(S), S, np.nan)
-    inside, above = inside[:, 0], above[:, 0]
-    if inside.sum() < 2 or above.sum() < 2:
+    # per column, under and over the upper surface where it is followed (a curved surface
+    # leaves rows at fixed depths), at its median depth beyond
+    top = np.where(np.isfinite(sup.crest), sup.crest, a)
+    cols = np.arange(W)
+
+    def band(lo, hi):
+        offs = np.arange(int(math.floor(lo * gap)), int(math.ceil(hi * gap)) + 1)
+        rows = np.rint(top[None, :] + offs[:, None]).astype(np.intp)
+        v = S[np.clip(rows, 0, H - 1), cols[None, :]]
+        return np.where((rows >= 0) & (rows < H), v, np.nan), offs.size
+
+    (vi, ni), (va, na) = band(*BLOCK_INSIDE), band(-0.6, -0.1)
+    if ni < 2 or na < 2:
         return lines
-    mi = np.median(Sf[inside], axis=0)
-    ma = np.median(Sf[above], axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a column off the image
+        mi, ma = np.nanmedian(vi, axis=0), np.nanmedian(va, axis=0)
     ok = np.isfinite(mi) & np.isfinite(ma)
     if ok.sum() < 8:
         return lines
@@ -1058,6 +1102,110 @@ def _block_extent(S: np.ndarray, lines: list) -> list:
                       np.where(keep, ln.bottom, np.nan), ln.strength, ln.coverage)
         out.append(ln)
     return out
+
+
+BLOCK_FACE = "block end face"
+BLOCK_FACE_BIN_MM = 1.0  # the end face is found on rows averaged over bins this deep …
+BLOCK_FACE_REACH_MM = 5.0  # … within this of the corner, the levels taken 3 – 6 mm from it
+BLOCK_FACE_MARGIN_MM = 0.5  # rows this close to a surface's echo are left out
+
+
+def _block_end_face(img: np.ndarray, sup: Line, deep: Line, spacing) -> Line | None:
+    """A phantom block's end face near the corner in view (the end of its upper surface): on
+    rows averaged over BLOCK_FACE_BIN_MM between the surfaces, where the grey falls from the
+    block's level to the gel's (halfway, to a fraction of a column), a straight line fitted
+    to those columns per row (twice, without the rows farther than 3 robust SDs). Returned
+    as a line of kind BLOCK_FACE whose crest is, per column, the row where the column leaves
+    the block through the face, where that is above the lower surface (NaN elsewhere): the
+    block's lower boundary there."""
+    H, W = img.shape
+    seen = np.flatnonzero(np.isfinite(sup.bottom))
+    if seen.size < 8:
+        return None
+    left_end, right_end = seen[0] > 2, seen[-1] < W - 3
+    if left_end == right_end:
+        return None
+    corner, toward = (int(seen[-1]), -1) if right_end else (int(seen[0]), +1)
+    near = seen[-10:] if right_end else seen[:10]
+    top = float(np.nanmedian(sup.bottom[near]))
+    ax, lat = spacing
+    inner = corner + toward * np.arange(int(round(3.0 / lat)), int(round(6.0 / lat)))
+    inner = inner[(inner >= 0) & (inner < W)]
+    dseen = inner[np.isfinite(deep.top[inner])] if inner.size else inner
+    if dseen.size == 0:
+        return None
+    bottom = float(np.median(deep.top[dseen]))  # the lower surface 3 – 6 mm from the end
+    margin = BLOCK_FACE_MARGIN_MM / ax
+    b = max(2, int(round(BLOCK_FACE_BIN_MM / ax)))
+    starts = np.arange(int(math.ceil(top + margin)), int(bottom - margin) - b + 1, b)
+    if starts.size < 4:
+        return None
+    # on the echo's intensity (the display's log compression undone): a step of the mean
+    # intensity blurred by the beam is halfway at the boundary (on the grey levels, their
+    # log, it is halfway 1 σ of the beam toward the gel)
+    k = 1.0 * DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0
+    g = np.exp(img.astype(np.float32) * np.float32(k) - np.float32(k * 255.0))
+    lv = np.arange(int(round(1.5 / lat)), int(round(6.0 / lat)))
+    inner = corner + toward * lv
+    inner = inner[(inner >= 0) & (inner < W)]
+    # the gel's level: beside the end at the same depth, or (the end near the frame's edge)
+    # over the block, 1 – 3 mm above its upper surface
+    g0, g1 = int(round(top - 3.0 / ax)), int(round(top - 1.0 / ax))
+    gel_above = float(np.median(g[max(g0, 0):g1, inner])) if g1 > 0 and inner.size else None
+    reach = int(round(BLOCK_FACE_REACH_MM / lat))
+    profiles = [g[r:r + b].mean(axis=0) for r in starts]
+    coef = None
+    for _ in range(2):  # the levels beside the corner, then beside the face first found
+        rows_c, cols_c, levels = [], [], []
+        for r, p in zip(starts, profiles, strict=True):
+            rc = r + (b - 1) / 2
+            centre = corner if coef is None else int(round(np.polyval(coef, rc)))
+            c_in, c_out = centre + toward * lv, centre - toward * lv
+            c_in, c_out = c_in[(c_in >= 0) & (c_in < W)], c_out[(c_out >= 0) & (c_out < W)]
+            if c_in.size < 4 or (c_out.size < 4 and gel_above is None):
+                continue
+            inside = float(np.median(p[c_in]))
+            outside = float(np.median(p[c_out])) if c_out.size >= 4 else gel_above
+            if inside < 2.0 * outside:
+                continue
+            # the step: where the sum of the grey above halfway, from inside outward, peaks
+            walk = centre + toward * np.arange(reach, -reach - 1, -1)
+            walk = walk[(walk >= 0) & (walk < W)]
+            cum = np.cumsum(p[walk] - 0.5 * (inside + outside))
+            i = int(np.argmax(cum))
+            if i == 0 or i == walk.size - 1:
+                continue
+            cols_c.append(walk[i] - toward * 0.5)  # the step lies between two columns
+            rows_c.append(rc)
+            levels.append(0.5 * (inside + outside))
+        if len(rows_c) < 4:
+            return None
+        rr, cc = np.array(rows_c), np.array(cols_c, float)
+        keep = np.ones(rr.size, bool)
+        for _ in range(2):
+            coef = np.polyfit(rr[keep], cc[keep], 1)
+            res = cc - np.polyval(coef, rr)
+            sd = 1.4826 * float(np.median(np.abs(res[keep]))) + 0.1
+            keep = np.abs(res) <= 3 * sd
+            if keep.sum() < 4:
+                return None
+    beta, alpha = coef  # face column = alpha + beta · row
+    crest = np.full(W, np.nan)
+    if abs(beta) > 1e-6:
+        cols = np.arange(W)
+        r_face = (cols - alpha) / beta
+        lower = np.where(np.isfinite(deep.top), deep.top, bottom)
+        on = (r_face > sup.bottom) & (r_face < lower) & np.isfinite(sup.bottom)
+        # … where the column below the face is the gel's, not the block's (the face as
+        # found can lean more than the true one)
+        half = float(np.median(levels))
+        for c in np.flatnonzero(on):
+            a_, b_ = int(math.ceil(r_face[c] + margin)), int(lower[c] - margin)
+            if b_ - a_ >= 2 and float(g[a_:b_, max(c - 1, 0):c + 2].mean()) > half:
+                on[c] = False
+        crest[on] = r_face[on]
+    none = np.full(W, np.nan)
+    return Line(BLOCK_FACE, crest, crest.copy(), none, 0.0, float(np.isfinite(crest).mean()))
 
 
 def _blur(a: np.ndarray, sigma_rows: float, sigma_cols: float) -> np.ndarray:
@@ -1089,6 +1237,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
         E[r0:r1, c0:c1] = _blur(
             np.exp(img[r0:r1, c0:c1] * (DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)),
             sig_ax, EDGE_LATERAL * sig_ax)
+    echo_seen: dict[str, np.ndarray] = {}
     for kind, c, _p in classified:
         rows = _full_rows(c, scale, box, W)
         if kind in ("line", "intermediate aponeurosis"):  # not measured: its crest only
@@ -1102,15 +1251,34 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                                           pulse_sigma=pulse, below_only=kind == "skin")
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
+            elif kind in ("superficial aponeurosis", "deep aponeurosis"):
+                # where the surface's specular echo stands out of the speckle beside it
+                echo_seen[kind] = np.isfinite(_echo_edges(S, E, rows, scale, reach, trim=True,
+                                                          pulse_sigma=pulse)[0])
         else:
             crest, top, bot = _edges(S, rows, scale)
         lines.append(Line(kind, crest, top, bot, float(c.features.get("strength", 0.0)),
                           float(c.features.get("coverage", 0.0))))
+    face = None
     if phantom:
+        lines = _block_extent(S, lines)
+        raw = {ln.kind: ln for ln in lines}
+        if "superficial aponeurosis" in raw and "deep aponeurosis" in raw:
+            face = _block_end_face(img, raw["superficial aponeurosis"],
+                                   raw["deep aponeurosis"], spacing)
+        cut = np.isfinite(face.crest) if face is not None else np.zeros(W, bool)
+        # the lower surface ends where the end face meets it: beyond, it is not followed
         lines = [ln if ln.kind == "line" else
-                 Line(ln.kind, ln.crest, _smooth_along(ln.top), _smooth_along(ln.bottom),
-                      ln.strength, ln.coverage) for ln in _block_extent(S, lines)]
+                 Line(ln.kind, ln.crest,
+                      _smooth_surface(np.where(cut, np.nan, ln.top) if ln.kind ==
+                                      "deep aponeurosis" else ln.top, echo_seen.get(ln.kind)),
+                      _smooth_surface(np.where(cut, np.nan, ln.bottom) if ln.kind ==
+                                      "deep aponeurosis" else ln.bottom,
+                                      echo_seen.get(ln.kind)),
+                      ln.strength, ln.coverage) for ln in lines]
     by_kind = {ln.kind: (ln, p) for ln, (_, _, p) in zip(lines, classified, strict=True)}
+    if face is not None:
+        lines.append(face)
     if scan and not phantom:
         lines += _rf_border_lines(img, by_kind, spacing)
     sup = by_kind.get("superficial aponeurosis")
@@ -1263,9 +1431,13 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
         corner, toward = (seen[-1], -1) if right_end else (seen[0], +1)
         lateral = analysis.spacing_mm[1]
         conf = analysis.muscle.confidence
+        face = analysis.line(BLOCK_FACE)
         for site, mm in BEAN_CURD_SITES:
-            x = corner + toward * mm / lateral
+            x = float(round(corner + toward * mm / lateral))  # on a column: the end face
+            # (the block's lower boundary near its end) falls steeply across the columns
             a, b = sup.at(x, "bottom", 1), deep.at(x, "top", 1)
+            if face is not None and a is not None and np.isfinite(face.crest[int(x)]):
+                b = float(face.crest[int(x)]) if b is None else min(b, float(face.crest[int(x)]))
             if a is not None and b is not None and b > a:
                 out.append(SiteLine(site, (float(x), a), (float(x), b), conf))
         return out
