@@ -638,7 +638,8 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
             break
     sup = next((k for k in range(last) if usable[k]
                 and lines[k].features["coverage"] >= 0.5
-                and lines[k].features["strength"] >= 0.3), None)
+                and lines[k].features["strength"] >= 0.3
+                and _clear_of_skin(lines[k], cands.scale, r0, spacing)), None)
     if sup is None:
         return list(zip(kinds, lines, probs, strict=True))
     kinds[sup] = "superficial aponeurosis"
@@ -659,6 +660,16 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
         if kind in ("skin", "superficial aponeurosis", "deep aponeurosis", "bone"):
             _refollow(cands.ridge, lines[k])
     return list(zip(kinds, lines, probs, strict=True))
+
+
+def _clear_of_skin(c: Candidate, scale: float, r0: int, spacing) -> bool:
+    """The scanner's frames: a line that runs into the skin's echo (within SCAN_SKIN_MM of the
+    face) over its extent is not the fascia below it (a straight line through the skin at one
+    end and the fascia at the other: its evidence is theirs)."""
+    seen = extent(c)
+    if not seen.any():
+        return True
+    return float((c.rows[seen].min() / scale + r0) * spacing[0]) > SCAN_SKIN_MM
 
 
 def _refollow(R: np.ndarray, c: Candidate, passes: int = 2) -> None:
@@ -859,12 +870,16 @@ DISPLAY_RANGE_DB = 50.0
 amplitude); edges are placed on the envelope it maps back to."""
 ECHO_RATIO = 2.0
 """A boundary's specular echo is this many times the envelope of the tissue beside it."""
+STEP_GAP_PULSES = 3.0
+"""A band's last echo farther than this many pulse σ (the echo's own width) from where its grey
+falls halfway is not its edge: its boundary has no specular echo there (tilted past its
+specular angle, a step of the scattering only), and the edge is the fall itself."""
 FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest to the floor
 
 
 def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, reach: int,
-                trim: bool = True, pulse_sigma: float | None = None, below_only: bool = False
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                trim: bool = True, pulse_sigma: float | None = None, below_only: bool = False,
+                step_gap: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Refined crest, upper and lower edges of a band, per column (rows), on the scanner's
     frames: a tissue boundary echoes specularly, centred on the boundary, so a band's edges
     are its outermost echoes — on each side, the last local maximum of the grey profile
@@ -907,6 +922,15 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         # whose own grey is not a step of the pulse's width (corrected, it overshoots)
         pos = rows[n, kk] + _parabola(env, n, kk) - np.where(
             last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
+        if step_gap is not None:
+            # no echo at the band's end (a boundary tilted past its specular angle: a step of
+            # the scattering only): the edge is where the grey falls through the level
+            far = (f - last > step_gap) & fell & (f > 0)
+            a_ = beyond[n, np.maximum(f - 1, 0)]
+            b_ = beyond[n, f]
+            t = np.clip((a_ - level) / np.where(a_ - b_ > 1e-6, a_ - b_, 1.0), 0.0, 1.0)
+            cross = rows[n, k + side * np.maximum(f - 1, 0)] + side * t
+            pos = np.where(far, cross, pos)
         out[cols[fell]] = pos[fell]
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
     # at the crest ECHO_RATIO × the median beyond the band), the longest such run of columns
@@ -1248,7 +1272,9 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             if pulse is None:
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
             crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=not phantom,
-                                          pulse_sigma=pulse, below_only=kind == "skin")
+                                          pulse_sigma=pulse, below_only=kind == "skin",
+                                          step_gap=None if phantom else
+                                          STEP_GAP_PULSES * pulse)
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
             elif kind in ("superficial aponeurosis", "deep aponeurosis"):
