@@ -1491,6 +1491,8 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
     return out
 
 
+RF_FOOT_COLUMNS = 8  # a border's direction at its foot: over its last this many columns
+RF_FOOT_MAX_DEG = 45.0  # … within this of the aponeurosis's there
 RF_MIN_COLUMNS = 5
 """The rectus femoris is measured where it lies on the deep aponeurosis over at least this
 many columns."""
@@ -1508,15 +1510,29 @@ def _rf_site(analysis: Analysis, fascia: Line, deep: Line) -> SiteLine | None:
     borders = [ln for ln in analysis.lines if ln.kind == RF_BORDER]
     if not borders:
         return None
+    ax, lat = analysis.spacing_mm
     for b in borders:
         seen = np.flatnonzero(np.isfinite(b.crest))
         if seen.size < 2:
             return None
         descending = b.crest[seen[-1]] > b.crest[seen[0]]
+        foot = int(seen[-1] if descending else seen[0])
+        # the lens flattens onto the aponeurosis it lies on: a border that meets the line
+        # steeply does not end on it (the line there is another: the vasti's aponeurosis
+        # followed on past where the rectus femoris's dips under the lens)
+        near = seen[-RF_FOOT_COLUMNS:] if descending else seen[:RF_FOOT_COLUMNS]
+        around = np.arange(max(foot - 6, 0), min(foot + 7, W))
+        around = around[np.isfinite(deep.top[around])]
+        if near.size < 3 or around.size < 4:
+            return None
+        s_b = np.polyfit(near * lat, b.crest[near] * ax, 1)[0]
+        s_d = np.polyfit(around * lat, deep.top[around] * ax, 1)[0]
+        if abs(math.degrees(math.atan(s_b) - math.atan(s_d))) > RF_FOOT_MAX_DEG:
+            return None
         if descending:
-            lo = max(lo, int(seen[-1]) + 1)
+            lo = max(lo, foot + 1)
         else:
-            hi = min(hi, int(seen[0]))
+            hi = min(hi, foot)
     both = np.isfinite(fascia.bottom) & np.isfinite(deep.top)
     cols = np.arange(W)
     run = both & (cols >= lo) & (cols < hi)

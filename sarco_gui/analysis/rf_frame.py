@@ -99,13 +99,14 @@ def _best_paths(z: np.ndarray, inside: np.ndarray, bottom: np.ndarray):
     came = np.zeros((2, n_rows, n_cols), bool)  # True: from the column beside
     cum[:, 0] = cost[0]
     side = np.full((2, n_cols), np.inf)
+    best = np.empty((2, n_cols))
     for r in range(1, n_rows):
         prev = cum[:, r - 1]
         side[0, 1:] = prev[0, :-1]  # descending: from c − 1
         side[1, :-1] = prev[1, 1:]  # rising: from c + 1
-        take = side < prev
-        came[:, r] = take
-        np.add(cost[r], np.where(take, side, prev), out=cum[:, r])
+        np.less(side, prev, out=came[:, r])
+        np.minimum(side, prev, out=best)
+        np.add(cost[r], best, out=cum[:, r])
     cols = np.flatnonzero((bottom > 0) & (bottom < n_rows))
     if cols.size == 0:
         return None, None
