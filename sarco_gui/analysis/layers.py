@@ -48,8 +48,12 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.1"  # 1.1: the skin line kept over the whole contact (its echo judged against
-# the tissue below it only); 1.0 trimmed it where the face and the skin beside it are bright
+ALGORITHM = "layers 1.2"  # 1.2: the rectus femoris measured where it lies on the deep aponeurosis,
+# between its own deep borders (not found where none is seen: the vasti under the fascia); the
+# bean-curd block's end found under its upper surface, its end face the lower boundary near
+# it; a band's edge without an end echo at its grey's fall; the fascia not a line into the
+# skin. 1.1: the skin line kept over the whole contact (its echo judged against the tissue
+# below it only); 1.0 trimmed it where the face and the skin beside it are bright
 OPERATOR = f"auto ({ALGORITHM})"
 """The operator name the algorithm's measurements carry in a measurement book."""
 

@@ -82,3 +82,61 @@ def test_the_skin_line_is_followed_wherever_the_face_touches_the_skin():
         assert seen.sum() >= 0.9 * contact.sum(), f"s = {s}: {seen.sum()} of {contact.sum()}"
         err_mm = np.abs(skin.bottom[seen] - want[seen]) * spec.spacing_mm[0]
         assert np.median(err_mm) <= 0.1
+
+
+def test_no_rectus_femoris_site_where_the_vasti_lie_under_the_fascia():
+    """Beside the rectus femoris's lens the vasti lie under the fascia: the twin has no rectus
+    femoris there, and the site is not found (it was the fascia → deep aponeurosis)."""
+    for truth, _spec, found in _sites("thigh", (36.0, 40.0, 44.0)):
+        assert "rectus femoris top" not in truth  # (the sweep's end: no lens in view)
+        assert "rectus femoris" not in found
+
+
+def test_rectus_femoris_site_where_it_lies_on_the_aponeurosis():
+    """Between its own borders the rectus femoris lies on the deep aponeurosis: measured
+    there, fascia → aponeurosis, against the twin's rectus femoris at that column."""
+    good = 0
+    where = (-1.5, 1.5, 4.5, 7.5, 10.5)
+    for truth, spec, found in _sites("thigh", where):
+        sl = found.get("rectus femoris")
+        assert sl is not None, "the lens's border and its thickest part are in view"
+        c = int(round(sl.p1_px[0]))
+        t = truth["rectus femoris bottom"][c] - truth["rectus femoris top"][c]
+        assert np.isfinite(t), "the site lies on the rectus femoris"
+        assert abs(_thickness(sl, spec) - t) <= 0.3
+        good += abs(_thickness(sl, spec) - t) <= TOL_MM
+    assert good >= 4, f"{good} of {len(where)}"
+
+
+def test_fat_where_a_straight_line_runs_from_the_skin_to_the_fascia():
+    """Near the sweep's start the projection finds a straight line from the skin's echo at one
+    end of the frame to the fascia at the other; it is not the fascia (it was taken for it,
+    and the fat measured as 0.01 mm)."""
+    for truth, spec, found in _sites("thigh", (-38.6, -43.5, -40.5, -33.0)):
+        sl = found.get("subcutaneous fat")
+        assert sl is not None
+        c = int(round(sl.p1_px[0]))
+        t = truth["subcutaneous fat bottom"][c] - truth["subcutaneous fat top"][c]
+        assert abs(_thickness(sl, spec) - t) <= TOL_MM
+
+
+def test_bean_curd_1_mm_site_ends_on_the_blocks_end_face():
+    """1 mm from the corner a column leaves the block through its leaning end face, above its
+    lower surface: the site ends there (it ended on the lower surface, 2 – 3 mm too long)."""
+    for truth, spec, found in _sites("bean-curd", (7.5, 10.0, 12.5, 15.0)):
+        sl = found["bean curd 1 mm"]
+        c = int(round(sl.p1_px[0]))
+        t = truth["bean curd bottom"][c] - truth["bean curd top"][c]
+        assert abs(_thickness(sl, spec) - t) <= 0.5
+
+
+def test_bean_curd_corner_found_within_a_column():
+    """The block's end (its upper surface's): within a column of the twin's on most frames
+    (it was 4 – 7 columns short where the end face leans)."""
+    n = good = 0
+    for truth, spec, found in _sites("bean-curd", (7.5, 10.0, 12.5, 15.0, 20.0, 25.0)):
+        end = np.flatnonzero(np.isfinite(truth["bean curd top"]))[-1]
+        corner = found["bean curd 1 mm"].p1_px[0] + 1.0 / spec.spacing_mm[1]
+        n += 1
+        good += abs(corner - end) <= 1.5
+    assert good >= n - 1, f"{good} of {n}"
