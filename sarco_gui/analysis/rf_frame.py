@@ -22,6 +22,9 @@ panorama's):
    toward the higher columns (the lens on its right) and the one rising; the cost is low on
    ridges. A border counts when the median ridge z along it, away from its ends
    (:data:`END_MM`), is at least :data:`MIN_Z` over at least :data:`MIN_PATH_MM` of depth.
+
+Where the site is measured from the borders: :func:`sarco_gui.analysis.layers.site_lines`
+(``_rf_site``); the method and its accuracy: ``docs/measurement.md``.
 """
 
 from __future__ import annotations
@@ -40,7 +43,11 @@ MAX_ACROSS_DEG = 60.0
 END_MM = 1.0
 """The part of a border this close to the fascia or the aponeurosis is not evidence."""
 MIN_Z = 9.5
-"""A border's median ridge z along its path between the ends."""
+"""A border's median ridge z along its path between the ends. (The ridge map is zero for the
+flatter lines, so its median and MAD are small and the z large.) On the twin's thigh sweep
+the epimysium scores 10.9 – 22 and the best path through muscle without a border 4.7 – 8.2;
+on a synthetic band (tests/analysis/test_rf_frame.py) 29.9 and at most 8.4: the margin to the
+speckle is narrow."""
 MIN_PATH_MM = 2.0
 """… over at least this much of its depth."""
 
@@ -121,7 +128,7 @@ def _best_paths(z: np.ndarray, inside: np.ndarray, bottom: np.ndarray):
         cs = np.empty(r + 1, np.intp)
         cs[r] = c
         cc = c
-        for i, rr in enumerate(range(r, 0, -1)):
+        for rr in range(r, 0, -1):
             if came[k, rr, cc]:
                 cc -= step
             cs[rr - 1] = cc
@@ -173,58 +180,3 @@ def rf_borders(img: np.ndarray, fascia: np.ndarray, deep: np.ndarray, spacing
         out.append(FrameBorder(line, step > 0, int(cs[-1]), mz, ev))
     return out
 
-
-EDGE_HALF_COLUMNS = 6
-"""A boundary's edge at a column is read on the grey profile across it averaged over this many
-columns either side, along the line's local course (speckle averaged away)."""
-
-
-def interface_edge(img: np.ndarray, track: np.ndarray, column: int, side: int, reach: int
-                   ) -> float | None:
-    """The row, at ``column``, of a band's outermost interface echo on ``side`` (+1: its lower
-    edge, −1: its upper one): the grey profile across the band, averaged over
-    ±EDGE_HALF_COLUMNS columns along ``track`` (the band's course, row per column; a straight
-    line fitted to it there), scanned from the band's brightest row toward ``side``; the
-    edge is its last local maximum before it falls halfway from that maximum to the tissue
-    beyond (the median of the profile past the fall), to a fraction of a pixel (parabola).
-    None where the band is not seen."""
-    H, W = img.shape
-    cs = np.arange(max(0, column - EDGE_HALF_COLUMNS), min(W, column + EDGE_HALF_COLUMNS + 1))
-    t = np.asarray(track, float)[cs]
-    ok = np.isfinite(t)
-    if ok.sum() < 3:
-        return None
-    coef = np.polyfit(cs[ok] - column, t[ok], 1)
-    centre = np.polyval(coef, cs - column)
-    offs = np.arange(-reach, reach + 1, dtype=float)
-    rows = centre[:, None] + offs[None, :]
-    r0 = np.clip(np.floor(rows).astype(np.intp), 0, H - 2)
-    fr = np.clip(rows - r0, 0.0, 1.0)
-    g = img.astype(np.float32, copy=False)
-    v = g[r0, cs[:, None]] * (1 - fr) + g[r0 + 1, cs[:, None]] * fr
-    valid = (rows >= 0) & (rows <= H - 1)
-    if not valid.all():
-        return None
-    p = v.mean(axis=0)
-    k0 = reach + int(np.argmax(p[reach - reach // 3: reach + reach // 3 + 1])) - reach // 3
-    seq = p[k0::side] if side > 0 else p[k0::-1]
-    far = float(np.median(seq[len(seq) // 2:]))
-    peak = float(seq[0])
-    if peak - far < 5.0:
-        return None
-    half = far + 0.5 * (peak - far)
-    below = np.flatnonzero(seq <= half)
-    if below.size == 0:
-        return None
-    f = int(below[0])
-    # the last local maximum before the fall
-    j = 0
-    for i in range(1, f):
-        if seq[i] >= seq[i - 1] and seq[i] >= seq[i + 1]:
-            j = i
-    a, b, c = seq[max(j - 1, 0)], seq[j], seq[min(j + 1, len(seq) - 1)]
-    den = a - 2 * b + c
-    frac = 0.5 * (a - c) / den if j > 0 and den < -1e-9 else 0.0
-    frac = float(np.clip(frac, -0.5, 0.5))
-    return float(centre[cs == column][0] if (cs == column).any() else np.polyval(coef, 0)) \
-        + (k0 - reach) + side * (j + frac)
