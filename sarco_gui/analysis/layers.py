@@ -1224,6 +1224,8 @@ def _block_end_face(img: np.ndarray, sup: Line, deep: Line, spacing) -> Line | N
         r_face = (cols - alpha) / beta
         lower = np.where(np.isfinite(deep.top), deep.top, bottom)
         on = (r_face > sup.bottom) & (r_face < lower) & np.isfinite(sup.bottom)
+        # … over the depths where its steps were found (not carried on beyond them)
+        on &= (r_face >= rr[keep].min() - b) & (r_face <= rr[keep].max() + b)
         # … where the column below the face is the gel's, not the block's (the face as
         # found can lean more than the true one)
         half = float(np.median(levels))
