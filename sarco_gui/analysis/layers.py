@@ -1500,6 +1500,8 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
 RF_FOOT_COLUMNS = 8  # a border's direction at its foot: over its last this many columns
 RF_FOOT_MAX_DEG = 45.0  # … within this of the aponeurosis's there
 RF_MIN_COLUMNS = 5
+RF_SMOOTH_COLUMNS = 9
+RF_PLATEAU_MM = 0.3
 """The rectus femoris is measured where it lies on the deep aponeurosis over at least this
 many columns."""
 
@@ -1545,12 +1547,16 @@ def _rf_site(analysis: Analysis, fascia: Line, deep: Line) -> SiteLine | None:
     a, b = _longest_run_where(run)
     if b - a < RF_MIN_COLUMNS:
         return None
-    # its thickest column: the vertex of a parabola fitted to the thickness over the run (the
-    # maximum of the noisy thickness itself would pick its noise)
-    x = np.arange(a, b, dtype=float)
-    c2, c1, _ = np.polyfit(x - x.mean(), (deep.top - fascia.bottom)[a:b], 2)
-    vertex = x.mean() - c1 / (2 * c2) if c2 < 0 else x.mean()
-    k = int(round(min(max(vertex, a + 2), b - 3)))
+    # its thickest part: the middle of the columns where the thickness (smoothed over
+    # RF_SMOOTH_COLUMNS) is within RF_PLATEAU_MM of its maximum (the maximum of the noisy
+    # thickness itself would pick its noise; a parabola over the run is pulled by its shape)
+    t = (deep.top - fascia.bottom)[a:b] * analysis.spacing_mm[0]
+    n = min(RF_SMOOTH_COLUMNS, t.size)
+    ts = np.convolve(np.pad(t, (n // 2, n - 1 - n // 2), mode="edge"), np.ones(n) / n,
+                     mode="valid")
+    top = np.flatnonzero(ts >= ts.max() - RF_PLATEAU_MM)
+    k = a + int(round(0.5 * (top[0] + top[-1])))
+    k = int(min(max(k, a + 2), b - 3))
     lo_c, hi_c = max(a, k - 2), min(b, k + 3)
     up, dn = fascia.bottom[lo_c:hi_c], deep.top[lo_c:hi_c]
     ua, lb = float(np.median(up)), float(np.median(dn))
