@@ -1039,7 +1039,7 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
     return out
 
 
-SURFACE_DEGREE = 2
+SURFACE_DEGREE = 3
 SURFACE_MIN_ECHO = 0.3  # of the surface's columns: fewer with its echo seen, and it is
 # followed as any line (_smooth_along)
 
