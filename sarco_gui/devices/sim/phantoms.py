@@ -229,6 +229,9 @@ CENTRAL_APONEUROSIS = Tissue("central aponeurosis", echo=0.035, interface=0.14,
 # seen at any angle because it scatters (its echo), not only as a specular interface.
 EPIMYSIUM = Tissue("epimysium", echo=0.025, interface=0.1, speed_m_s=1600.0,
                    atten_db_cm_mhz=1.3, youngs_kpa=500.0, specular_deg=5.0)
+# The intermuscular septa between the vastus intermedius and the vastus lateralis / medialis:
+# the same connective tissue (their epimysia), no brighter; its own name in the truth.
+SEPTUM = dataclasses.replace(EPIMYSIUM, name="intermuscular septum")
 MUSCLE_RF = Tissue("rectus femoris", echo=0.0056, interface=0.06, speed_m_s=1580.0,
                    atten_db_cm_mhz=1.1, youngs_kpa=62.2, texture="muscle", streak_deg=14.0)
 MUSCLE_VL = Tissue("vastus lateralis", echo=0.0053, interface=0.06, speed_m_s=1580.0,
@@ -479,6 +482,7 @@ THIGH_FEMUR_RADIUS_MM = 13.0
 THIGH_FASCIA_MM = 1.0  # the fascia lata's and the deep aponeurosis's thickness
 THIGH_APONEUROSIS_MM = 1.0
 THIGH_EPIMYSIUM_MM = 0.3  # the rectus femoris's epimysium under it, between it and the vasti
+THIGH_SEPTUM_MM = 0.3  # the septa beside it: as thick as the RF's epimysium
 THIGH_VI_BEYOND_MM = 3.0  # the vastus intermedius's border meets the deep aponeurosis this far
 # beside the femur's side (see _thigh)
 
@@ -524,8 +528,8 @@ def _thigh_profiles() -> dict[str, Profile]:
     return p
 
 
-def _vi_profiles(outline: Ellipse, apo_bottom: Profile, femur: Ellipse, s_top: float
-                 ) -> tuple[Profile, Profile, tuple[float, float]]:
+def _vi_profiles(outline: Ellipse, apo_bottom: Profile, femur: Ellipse, s_top: float,
+                 outward_mm: float = 0.0) -> tuple[Profile, Profile, tuple[float, float]]:
     """The vastus intermedius's edges (see _thigh): its top, the deep aponeurosis or, beside
     the bone, the septum that bounds it; its bottom, where the skin's normal leaves the femur
     (the bone, painted over it, ends it at its surface); and its range of s: the normals
@@ -534,17 +538,27 @@ def _vi_profiles(outline: Ellipse, apo_bottom: Profile, femur: Ellipse, s_top: f
     The femur's sides are its widest points across the thigh's anteroposterior axis (the
     skin's normal over the femur's top, ``s_top``); each septum runs from a side straight up
     to the deep aponeurosis, which it meets THIGH_VI_BEYOND_MM beside that axis' line
-    through the side."""
+    through the side. ``outward_mm``: each septum's line moved that far outward (across the
+    axis, away from it): the outer face of a septum of that thickness (its top profile)."""
     fx, fy, ux, uy = outline.surface_point(s_top)
     ux, uy = float(ux), float(uy)  # the anteroposterior axis, toward the skin
     vx, vy = uy, -ux  # across it, toward +s
     c = np.array([femur.cx, femur.cy])
     s = np.arange(-120.0, 120.0 + 0.125, 0.25)
+    # knots every 0.05 mm where the septa run (±15 mm about each side's normal): they are
+    # nearly as steep as the normals, and a 0.3 mm septum lies between two such profiles
+    s_side = [float(outline.surface_coords(*(c + k * femur.a * np.array([vx, vy])))[0])
+              for k in (-1.0, 1.0)]
+    near = np.zeros(len(s), bool)
+    for v in s_side:
+        near |= np.abs(s - v) <= 15.0
+    fine = np.concatenate([v + np.arange(-300, 301) * 0.05 for v in s_side])
+    s = np.unique(np.concatenate([s[~near], fine]))
     x, y, nx, ny = outline.surface_point(s)
     top = apo_bottom(s).copy()
     ends = []
     for side in (-1.0, 1.0):
-        P = c + side * femur.a * np.array([vx, vy])
+        P = c + side * (femur.a + outward_mm) * np.array([vx, vy])
         lo_t, hi_t = 0.0, 80.0  # Q = P + t u + side·beyond v on the aponeurosis' underside
         for _ in range(60):
             tq = 0.5 * (lo_t + hi_t)
@@ -594,11 +608,18 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
     # border is the bone's surface (the femur, painted over it, ends it wherever a line
     # meets the bone), and beside each side of the bone it ends in an intermuscular septum
     # against the vastus lateralis / medialis, rising from the bone's side to the deep
-    # aponeurosis (_vi_profiles) — muscle against muscle, a faint interface, steep to the
-    # beam (the anisotropy leaves little of its echo). Its edges are as steep as the
-    # A-lines: a steep layer.
+    # aponeurosis (_vi_profiles), steep to the beam (the anisotropy leaves little of its
+    # specular echo; the septum's own tissue below scatters at any angle). Its edges are as
+    # steep as the A-lines: a steep layer.
     vi_top, vi_bottom, vi_range = _vi_profiles(outline, p["apo_bottom"], femur[0],
                                                THIGH_FEMUR_S_MM)
+    # Each septum is fascia: the VI's epimysium against the vastus lateralis's / medialis's
+    # (every muscle is wrapped in its epimysium, and the vasti are separated by fascial
+    # planes, hyperechoic lines in transverse images: Gray's Anatomy, 41st ed., the anterior
+    # compartment of the thigh), so a THIGH_SEPTUM_MM sheet of the RF's epimysium's tissue
+    # outside the VI's edge (between it and that edge moved outward), over the VI's range.
+    septum_out, _, _ = _vi_profiles(outline, p["apo_bottom"], femur[0], THIGH_FEMUR_S_MM,
+                                    outward_mm=THIGH_SEPTUM_MM)
     sf = THIGH_FEMUR_S_MM
     layers = (Layer(SKIN, 0.0, p["skin"]), Layer(FAT, p["skin"], p["fat"]),
               Layer(FASCIA, p["fat"], p["fascia"]),
@@ -614,7 +635,8 @@ def _thigh(cx: float = 6.0, cy: float = -20.0) -> Model:
               Layer(MUSCLE_VM, p["apo_bottom"], 500.0, (-1e3, sf)),
               Layer(MUSCLE_VL, p["apo_bottom"], 500.0, (sf, 1e3)),
               # … and the vastus intermedius on it
-              Layer(MUSCLE_VI, vi_top, vi_bottom, vi_range, steep=True))
+              Layer(MUSCLE_VI, vi_top, vi_bottom, vi_range, steep=True),
+              Layer(SEPTUM, septum_out, vi_top, vi_range, steep=True))
     return Model("thigh", "parametric human mid-thigh of an older adult: skin, subcutaneous "
                  "fat of varying thickness, fascia lata, a spindle-shaped rectus femoris in its "
                  "epimysium with "
