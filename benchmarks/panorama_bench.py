@@ -84,6 +84,10 @@ def bench(folder: Path, t: Targets) -> None:
         print("  rectus femoris's borders, at the lower and the higher angles (median ridge z, "
               "mm of path; found at z ≥ "
               f"{MIN_Z} over ≥ {MIN_PATH_MM} mm): {auto['rf_border']}")
+    if auto.get("vi_border"):
+        print("  vastus intermedius's side borders, at the lower and the higher angles (the "
+              f"same rule; an end whose border is not used keeps the radial closure): "
+              f"{auto['vi_border']}")
     truth, _ = truth_outlines(data, subject, auto["centre_mm"], poses.z_mm)
     for name, tr in truth.items():
         a = auto["outlines"].get(name)

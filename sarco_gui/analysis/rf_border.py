@@ -38,11 +38,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import map_coordinates
+from scipy.ndimage import gaussian_filter1d, map_coordinates
 
 from sarco_gui.analysis.csa import BIN_DEG, BoundaryCurve
 
-__all__ = ["DU_MM", "END_MM", "MIN_PATH_MM", "MIN_Z", "BorderPath", "rf_lower_curve"]
+__all__ = ["DU_MM", "END_MM", "MIN_PATH_MM", "MIN_Z", "BorderPath", "rf_lower_curve",
+           "vi_curves"]
 
 DU_MM = 0.15
 """The straightened band's row step (mm below the fascia): the panorama's pixel."""
@@ -90,12 +91,15 @@ def _straighten(image, coverage, origin_mm, pixel_mm, centre, angles_deg, r_top,
     return img, cov > 0.5
 
 
-def _ridge_z(band: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def _ridge_z(band: np.ndarray, valid: np.ndarray, sigmas_mm=RIDGE_SIGMAS_MM,
+             along_mm: float = 0.0) -> np.ndarray:
     from skimage.filters import sato  # noqa: PLC0415
 
     fill = float(np.median(band[valid])) if valid.any() else 0.0
     img = np.where(valid, band, fill)
-    ridge = sato(img, sigmas=[s / DU_MM for s in RIDGE_SIGMAS_MM], black_ridges=False,
+    if along_mm > 0:
+        img = gaussian_filter1d(img, along_mm / DU_MM, axis=0, mode="nearest")
+    ridge = sato(img, sigmas=[s / DU_MM for s in sigmas_mm], black_ridges=False,
                  mode="reflect")
     v = ridge[valid]
     med = float(np.median(v))
@@ -104,9 +108,10 @@ def _ridge_z(band: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def _best_border(z: np.ndarray, inside: np.ndarray, bottom_row: np.ndarray,
-                 descending: bool) -> BorderPath | None:
+                 descending: bool, column_depth: str = "deepest") -> BorderPath | None:
     """The cheapest path from the band's top row to its bottom (``bottom_row`` per column),
-    moving one row down per step and sideways toward +columns (``descending``) or −columns."""
+    moving one row down per step and sideways toward +columns (``descending``) or −columns;
+    its depth in each column it passes the deepest of its points there or their mean."""
     from skimage.graph import MCP  # noqa: PLC0415
 
     n_rows, n_cols = z.shape
@@ -128,8 +133,13 @@ def _best_border(z: np.ndarray, inside: np.ndarray, bottom_row: np.ndarray,
     path = np.array(mcp.traceback(end))
     rows, cols = path[:, 0], path[:, 1]
     depth = np.full(n_cols, np.nan)
-    for r, c in zip(rows, cols, strict=True):  # a column's deepest point of the path
-        depth[c] = r * DU_MM if not np.isfinite(depth[c]) else max(depth[c], r * DU_MM)
+    if column_depth == "mean":
+        n = np.bincount(cols, minlength=n_cols)
+        tot = np.bincount(cols, weights=rows * DU_MM, minlength=n_cols)
+        depth[n > 0] = tot[n > 0] / n[n > 0]
+    else:
+        for r, c in zip(rows, cols, strict=True):  # a column's deepest point of the path
+            depth[c] = r * DU_MM if not np.isfinite(depth[c]) else max(depth[c], r * DU_MM)
     u = rows * DU_MM
     gap = bottom_row[cols] * DU_MM
     mid = (u >= END_MM) & (u <= gap - END_MM)
@@ -139,14 +149,23 @@ def _best_border(z: np.ndarray, inside: np.ndarray, bottom_row: np.ndarray,
     return BorderPath(depth, float(np.median(zz)), float(mid.sum() * DU_MM))
 
 
-def rf_lower_curve(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm: float,
-                   upper: BoundaryCurve, lower: BoundaryCurve,
-                   details: dict | None = None) -> BoundaryCurve | None:
-    """The rectus femoris's lower boundary as a curve of ``upper``'s bins (see the module):
-    ``upper`` the fascia's lower edge, ``lower`` the deep aponeurosis's upper edge (the same
-    bins and centre, :func:`sarco_gui.analysis.csa.curve_from_points`); the panorama's image,
-    coverage and grid. None when its borders are not seen. ``details``, if given, receives
-    the borders' evidence."""
+@dataclass(frozen=True)
+class _Band:
+    """The band between two curves, straightened (see the module): its bins ``ks`` (indices
+    into the curves), the upper curve's radius over them (gaps interpolated), per
+    sub-column the band's depth (mm), the last row inside, and the ridge z-scores."""
+
+    ks: np.ndarray
+    ru: np.ndarray
+    gap: np.ndarray
+    bottom_row: np.ndarray
+    inside: np.ndarray
+    z: np.ndarray
+
+
+def _band(image, coverage, origin_mm, pixel_mm, upper: BoundaryCurve,
+          lower: BoundaryCurve, sigmas_mm=RIDGE_SIGMAS_MM, along_mm: float = 0.0
+          ) -> _Band | None:
     ru, rl = np.asarray(upper.radius_mm, float), np.asarray(lower.radius_mm, float)
     if len(ru) != len(rl) or upper.centre != lower.centre:
         raise ValueError("the two curves must share their bins and centre")
@@ -169,41 +188,168 @@ def rf_lower_curve(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm:
                             n_rows)
     bottom_row = np.floor(gap / DU_MM).astype(int)
     inside = cov & (np.arange(n_rows)[:, None] <= bottom_row[None, :])
-    z = _ridge_z(band, inside)
-    first = _best_border(z, inside, bottom_row, descending=True)  # at the lower angles
-    second = _best_border(z, inside, bottom_row, descending=False)
-    if details is not None:
-        details.update({name: None if b is None else {"median_z": round(b.median_z, 2),
-                                                      "evidence_mm": round(b.evidence_mm, 2)}
-                        for name, b in (("first", first), ("second", second))})
-    seen = [b is not None and b.median_z >= MIN_Z and b.evidence_mm >= MIN_PATH_MM
-            for b in (first, second)]
-    if not all(seen):
+    return _Band(ks, ru_f, gap, bottom_row, inside, _ridge_z(band, inside, sigmas_mm,
+                                                             along_mm))
+
+
+def _evidence(b: BorderPath | None) -> dict | None:
+    return None if b is None else {"median_z": round(b.median_z, 2),
+                                   "evidence_mm": round(b.evidence_mm, 2)}
+
+
+def _seen(b: BorderPath | None) -> bool:
+    return b is not None and b.median_z >= MIN_Z and b.evidence_mm >= MIN_PATH_MM
+
+
+def _continued(b: BorderPath, descending: bool, gap: np.ndarray) -> np.ndarray:
+    """A border's depth per sub-column, continued by the band's top (0) on the side it
+    starts from at the top and by its bottom (``gap``: no area) on the side it ends at."""
+    cols = np.arange(len(gap))
+    d = b.depth_mm
+    on = np.flatnonzero(np.isfinite(d))
+    first, last = int(on[0]), int(on[-1])
+    fill = np.interp(cols, on, d[on])
+    if descending:  # the top before it, the bottom after
+        fill[cols < first] = 0.0
+        fill[cols > last] = gap[cols > last]
+    else:
+        fill[cols < first] = gap[cols < first]
+        fill[cols > last] = 0.0
+    return np.minimum(fill, gap)
+
+
+def _to_curve(upper: BoundaryCurve, bd: _Band, depth: np.ndarray) -> BoundaryCurve:
+    # back to the bins: each bin the mean of its sub-columns
+    depth_bins = depth.reshape(len(bd.ks), SUB).mean(axis=1)
+    radius = np.full(len(upper.radius_mm), np.nan)
+    radius[bd.ks] = bd.ru - depth_bins
+    return BoundaryCurve(upper.centre, upper.angle0_deg, radius)
+
+
+def rf_lower_curve(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm: float,
+                   upper: BoundaryCurve, lower: BoundaryCurve,
+                   details: dict | None = None) -> BoundaryCurve | None:
+    """The rectus femoris's lower boundary as a curve of ``upper``'s bins (see the module):
+    ``upper`` the fascia's lower edge, ``lower`` the deep aponeurosis's upper edge (the same
+    bins and centre, :func:`sarco_gui.analysis.csa.curve_from_points`); the panorama's image,
+    coverage and grid. None when its borders are not seen. ``details``, if given, receives
+    the borders' evidence."""
+    bd = _band(image, coverage, origin_mm, pixel_mm, upper, lower)
+    if bd is None:
         return None
-    n_sub = len(sub)
-    cols = np.arange(n_sub)
-
-    def continued(b: BorderPath, descending: bool) -> np.ndarray:
-        d = b.depth_mm.copy()
-        on = np.flatnonzero(np.isfinite(d))
-        first, last = int(on[0]), int(on[-1])
-        fill = np.interp(cols, on, d[on])
-        if descending:  # fascia before it, aponeurosis after
-            fill[cols < first] = 0.0
-            fill[cols > last] = gap[cols > last]
-        else:
-            fill[cols < first] = gap[cols < first]
-            fill[cols > last] = 0.0
-        return np.minimum(fill, gap)
-
-    d1, d2 = continued(first, True), continued(second, False)
+    first = _best_border(bd.z, bd.inside, bd.bottom_row, descending=True)  # lower angles
+    second = _best_border(bd.z, bd.inside, bd.bottom_row, descending=False)
+    if details is not None:
+        details.update({"first": _evidence(first), "second": _evidence(second)})
+    if not (_seen(first) and _seen(second)):
+        return None
     top_1 = int(np.flatnonzero(np.isfinite(first.depth_mm))[0])
     top_2 = int(np.flatnonzero(np.isfinite(second.depth_mm))[-1])
     if top_1 >= top_2:
         return None
-    depth = np.minimum(d1, d2)
-    # back to the bins: each bin the mean of its sub-columns
-    depth_bins = depth.reshape(len(ks), SUB).mean(axis=1)
-    radius = np.full(len(ru), np.nan)
-    radius[ks] = ru_f - depth_bins
-    return BoundaryCurve(upper.centre, upper.angle0_deg, radius)
+    depth = np.minimum(_continued(first, True, bd.gap), _continued(second, False, bd.gap))
+    return _to_curve(upper, bd, depth)
+
+
+VI_RIDGE_SIGMAS_MM = (0.3, 0.5)
+"""The VI's side borders' ridge scales: a septum runs nearly along the beam, so its echo is as
+wide as the beam (~1 mm at half its peak on the twin's panorama, against the pulse's
+0.3 – 0.5 mm length for a border across it) …"""
+VI_ALONG_MM = 1.5
+"""… and continuous along the rays, where the speckle's grains are short: the band is smoothed
+along the rays (a Gaussian of this σ) before the ridge filter."""
+
+
+MIN_THICK_MM = 0.01
+"""Where the VI's two curves are closer than this, beyond its borders' lower ends, it is not."""
+
+
+def _bone_circle(lower: BoundaryCurve) -> tuple[float, float, float] | None:
+    """A circle (x, y, radius) fitted (least squares, algebraic) to a bone curve's points."""
+    p = lower.points()
+    if len(p) < 8:
+        return None
+    A = np.c_[2 * p, np.ones(len(p))]
+    sol, *_ = np.linalg.lstsq(A, (p * p).sum(axis=1), rcond=None)
+    r2 = sol[2] + sol[0] ** 2 + sol[1] ** 2
+    return None if r2 <= 0 else (float(sol[0]), float(sol[1]), float(math.sqrt(r2)))
+
+
+def _bone_extended(upper: BoundaryCurve, lower: BoundaryCurve, sides: tuple[bool, bool]
+                   ) -> BoundaryCurve:
+    """``lower`` (the bone's upper edge) continued beyond its first / last seen bin (``sides``)
+    by the circle fitted to it (:func:`_bone_circle`), where the rays from the centre meet
+    that circle and ``upper`` is seen: the bone's steep sides, which its trace misses."""
+    rl = np.asarray(lower.radius_mm, float).copy()
+    fin = np.flatnonzero(np.isfinite(rl))
+    circ = _bone_circle(lower)
+    if circ is None or fin.size == 0:
+        return lower
+    bx, by, br = circ
+    a = np.radians(lower.angles_deg)
+    ux, uy = np.sin(a), np.cos(a)
+    dx, dy = lower.centre[0] - bx, lower.centre[1] - by
+    b = dx * ux + dy * uy
+    disc = b * b - (dx * dx + dy * dy - br * br)
+    exit_ = np.where(disc >= 0, -b + np.sqrt(np.maximum(disc, 0.0)), np.nan)  # the far root
+    ok_up = np.isfinite(np.asarray(upper.radius_mm, float))
+    for side, idx in ((sides[0], np.arange(fin[0] - 1, -1, -1)),
+                      (sides[1], np.arange(fin[-1] + 1, len(rl)))):
+        if not side:
+            continue
+        for k in idx:
+            if not (np.isfinite(exit_[k]) and ok_up[k]):
+                break
+            rl[k] = exit_[k]
+    return BoundaryCurve(lower.centre, lower.angle0_deg, rl)
+
+
+def vi_curves(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm: float,
+              upper: BoundaryCurve, lower: BoundaryCurve, details: dict | None = None
+              ) -> tuple[BoundaryCurve, BoundaryCurve] | None:
+    """The vastus intermedius's upper and lower boundaries as curves of ``upper``'s bins:
+    ``upper`` the deep aponeurosis's lower edge, ``lower`` the bone's upper edge. Beside the
+    bone the VI ends in a septum (its epimysium against the vastus lateralis / medialis)
+    rising from the bone's side to the aponeurosis, leaning outward less than the rays from
+    the centre, and meeting the bone at its steep side, beyond the last angle its trace
+    reaches: the bone is continued there by the circle fitted to its trace
+    (:func:`_bone_extended`) and the two borders are found in the band as for the rectus
+    femoris (ridges after smoothing along the rays, :data:`VI_RIDGE_SIGMAS_MM`,
+    :data:`VI_ALONG_MM`), except that they diverge as they descend (the one in the band's
+    lower-angle half moving to lower angles, the other to higher), each searched in its own
+    half. The upper boundary is, per angle, the deeper of the two borders (each continued by
+    the aponeurosis inward of its top and by the bone beyond its lower end); the lower one
+    the bone, continued by its circle on a side whose border was seen. A border not seen
+    leaves that end as it was: the aponeurosis down to the bone's last traced angle (the
+    radial closure). None when the band is not there; ``details`` receives each border's
+    evidence and whether it was used."""
+    ext = _bone_extended(upper, lower, (True, True))
+    bd = _band(image, coverage, origin_mm, pixel_mm, upper, ext,
+               sigmas_mm=VI_RIDGE_SIGMAS_MM, along_mm=VI_ALONG_MM)
+    if bd is None:
+        return None
+    n_cols = bd.z.shape[1]
+    fin = np.flatnonzero(np.isfinite(np.asarray(lower.radius_mm, float)))
+    mid_bin = 0.5 * (fin[0] + fin[-1]) if fin.size else 0.5 * (bd.ks[0] + bd.ks[-1])
+    half = np.arange(n_cols) < int(round((mid_bin - bd.ks[0]) * SUB))
+    found = {}
+    for name, cols, descending in (("first", half, False), ("second", ~half, True)):
+        b = _best_border(bd.z, bd.inside & cols[None, :], bd.bottom_row, descending,
+                         column_depth="mean")
+        found[name] = (b, descending) if _seen(b) else None
+        if details is not None:
+            ev = _evidence(b)
+            details[name] = None if ev is None else {**ev, "used": found[name] is not None}
+    depth = np.zeros(n_cols)
+    for f in found.values():
+        if f is not None:
+            depth = np.maximum(depth, _continued(f[0], f[1], bd.gap))
+    top = _to_curve(upper, bd, depth)
+    bottom = _bone_extended(upper, lower, (found["first"] is not None,
+                                           found["second"] is not None))
+    # beyond a border's lower end the band is closed (no area): not part of the region
+    rt = np.asarray(top.radius_mm, float).copy()
+    rb = np.asarray(bottom.radius_mm, float)
+    with np.errstate(invalid="ignore"):
+        rt[~(rt - rb > MIN_THICK_MM)] = np.nan
+    return BoundaryCurve(top.centre, top.angle0_deg, rt), bottom

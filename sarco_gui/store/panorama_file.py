@@ -316,6 +316,11 @@ RF_REGION = "rectus femoris"
 """The region whose lower boundary is its own border, found in the compounded panorama
 between its two lines (:func:`sarco_gui.analysis.rf_border.rf_lower_curve`), not the lower
 line itself; no outline when that border is not seen."""
+VI_REGION = "vastus intermedius"
+"""The region closed at its ends by its own side borders (the septa beside the bone), found
+in the compounded panorama between its two lines (:func:`sarco_gui.analysis.rf_border.
+vi_curves`); an end whose border is not seen keeps the radial closure at the bone's
+last angle."""
 
 
 def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
@@ -371,35 +376,57 @@ def auto_outlines(data: SessionData, poses: SessionPoses, subject: str, *,
     hi = max(float(e[:, 1].max()) for e in edges) + 1.0
     outs, curves = outline_regions(regions, bounds, edges, centre, (lo, hi))
     evidence: dict = {}
+    vi_evidence: dict = {}
     for name, up, low in regions:
-        if name != RF_REGION or outs.pop(name, None) is None:
+        if name not in (RF_REGION, VI_REGION) or name not in outs:
             continue
-        outline = _rf_outline(data, poses, panorama, curves[f"{up} bottom"],
-                              curves[f"{low} top"], evidence)
-        if outline is not None:
-            outs[name] = outline
-    return {"centre_mm": list(centre), "outlines": outs, "curves": curves,
-            "n_frames_analysed": len(edges), "rf_border": evidence}
+        if panorama is None:
+            panorama = build_panorama(data.folder, data=data, poses=poses).panorama
+        upper, lower = curves[f"{up} bottom"], curves[f"{low} top"]
+        if name == RF_REGION:
+            outs.pop(name)
+            outline = _rf_outline(panorama, upper, lower, evidence)
+            if outline is not None:
+                outs[name] = outline
+        else:
+            outline = _vi_outline(panorama, upper, lower, vi_evidence)
+            if outline is not None:  # else the radial closures' outline stays
+                outs[name] = outline
+    out = {"centre_mm": list(centre), "outlines": outs, "curves": curves,
+           "n_frames_analysed": len(edges), "rf_border": evidence}
+    if vi_evidence:
+        out["vi_border"] = vi_evidence
+    return out
 
 
-def _rf_outline(data, poses, panorama, upper, lower, evidence: dict):
+def _rf_outline(panorama, upper, lower, evidence: dict):
     from sarco_gui.analysis.csa import region_outline  # noqa: PLC0415
     from sarco_gui.analysis.rf_border import rf_lower_curve  # noqa: PLC0415
 
-    if panorama is None:
-        panorama = build_panorama(data.folder, data=data, poses=poses).panorama
     g = panorama.grid
     border = rf_lower_curve(panorama.image, panorama.coverage, g.origin_mm, g.pixel_mm,
                             upper, lower, details=evidence)
     return None if border is None else region_outline(RF_REGION, upper, border)
 
 
-OUTLINE_ALGORITHM = "csa 1.1"  # 1.1: the rectus femoris's own deep border (rf_border), on
+def _vi_outline(panorama, upper, lower, evidence: dict):
+    from sarco_gui.analysis.csa import region_outline  # noqa: PLC0415
+    from sarco_gui.analysis.rf_border import vi_curves  # noqa: PLC0415
+
+    g = panorama.grid
+    c = vi_curves(panorama.image, panorama.coverage, g.origin_mm, g.pixel_mm, upper, lower,
+                  details=evidence)
+    return None if c is None else region_outline(VI_REGION, *c)
+
+
+OUTLINE_ALGORITHM = "csa 1.2"  # 1.1: the rectus femoris's own deep border (rf_border), on
 # layers 1.2 (the bone down its sides, the deep aponeurosis where it bends: the vastus
-# intermedius over the whole femur)
+# intermedius over the whole femur); 1.2: the vastus intermedius closed by its side borders
+# (rf_border.vi_curves) where they are seen
 """The automatic outlines' version (:mod:`sarco_gui.analysis.csa` on the frames' boundaries
 by :mod:`sarco_gui.analysis.layers`; the rectus femoris's own border by
-:mod:`sarco_gui.analysis.rf_border` since 1.1); an outline proposed to a clinician carries
+:mod:`sarco_gui.analysis.rf_border` since 1.1, the vastus intermedius's side borders since
+1.2); an outline proposed to a clinician carries
 it."""
 
 
