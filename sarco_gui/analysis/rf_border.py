@@ -304,6 +304,40 @@ def _bone_extended(upper: BoundaryCurve, lower: BoundaryCurve, sides: tuple[bool
     return BoundaryCurve(lower.centre, lower.angle0_deg, rl)
 
 
+VI_SIDE_DEG = 45.0
+"""A side border meets the bone on its side, not on its top: where it ends, the bone's
+surface (its fitted circle) is at least this steep to the ray from the centre. Speckle
+smoothed along the rays has straight streaks of its own, and the best of them through muscle
+with no septum (a synthetic panorama's) reaches z 2.2 – 4.7 over 11 – 15 mm, from the
+aponeurosis down to the bone's top."""
+
+
+VI_MIN_DZ = 1.0
+"""… and a side border's median z must exceed, by this much, that of the best path in the same
+half leaning the other way (which no septum there can guide: the speckle's own best, the
+same selection): through muscle with no septum the two differ by −0.9 … +1.4 (synthetic
+panoramas, 14 paths, the two above +0.8 ending on the bone's top; the twin's sweep without
+septa, −0.7 and +0.2), with a septum by +1.8 … +13 (synthetic, 28 paths) and on the twin
++4.1 medial, +1.3 lateral. Neither rule alone keeps every septum-less band out; together
+they kept all 14 out and took all 28 septa (and the twin's two)."""
+
+
+def _foot_deg(upper: BoundaryCurve, bd: _Band, b: BorderPath, descending: bool,
+              circ: tuple[float, float, float]) -> float:
+    """The angle (°) between the bone's surface normal (its circle's) and the ray from the
+    centre where a border's path ends (its deepest point)."""
+    on = np.flatnonzero(np.isfinite(b.depth_mm))
+    c = int(on[-1] if descending else on[0])
+    sub = (c - (SUB - 1) / 2) / SUB
+    a = math.radians(upper.angles_deg[bd.ks[0]] + BIN_DEG * sub)
+    r = float(np.interp(sub, np.arange(len(bd.ks)), bd.ru)) - float(b.depth_mm[c])
+    u = np.array([math.sin(a), math.cos(a)])
+    p = np.asarray(upper.centre) + r * u
+    n = p - np.array(circ[:2])
+    n /= max(float(np.hypot(*n)), 1e-9)
+    return math.degrees(math.acos(min(1.0, abs(float(n @ u)))))
+
+
 def vi_curves(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm: float,
               upper: BoundaryCurve, lower: BoundaryCurve, details: dict | None = None
               ) -> tuple[BoundaryCurve, BoundaryCurve] | None:
@@ -319,7 +353,10 @@ def vi_curves(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm: floa
     lower-angle half moving to lower angles, the other to higher), each searched in its own
     half. The upper boundary is, per angle, the deeper of the two borders (each continued by
     the aponeurosis inward of its top and by the bone beyond its lower end); the lower one
-    the bone, continued by its circle on a side whose border was seen. A border not seen
+    the bone, continued by its circle on a side whose border was seen. A border counts when
+    it is seen as the RF's are (:data:`MIN_Z`, :data:`MIN_PATH_MM`), stands above the
+    speckle's own best path (:data:`VI_MIN_DZ`) and ends on the bone's side
+    (:data:`VI_SIDE_DEG`). A border not seen
     leaves that end as it was: the aponeurosis down to the bone's last traced angle (the
     radial closure). None when the band is not there; ``details`` receives each border's
     evidence and whether it was used."""
@@ -332,14 +369,23 @@ def vi_curves(image: np.ndarray, coverage: np.ndarray, origin_mm, pixel_mm: floa
     fin = np.flatnonzero(np.isfinite(np.asarray(lower.radius_mm, float)))
     mid_bin = 0.5 * (fin[0] + fin[-1]) if fin.size else 0.5 * (bd.ks[0] + bd.ks[-1])
     half = np.arange(n_cols) < int(round((mid_bin - bd.ks[0]) * SUB))
+    circ = _bone_circle(lower)
     found = {}
     for name, cols, descending in (("first", half, False), ("second", ~half, True)):
-        b = _best_border(bd.z, bd.inside & cols[None, :], bd.bottom_row, descending,
-                         column_depth="mean")
-        found[name] = (b, descending) if _seen(b) else None
+        here = bd.inside & cols[None, :]
+        b = _best_border(bd.z, here, bd.bottom_row, descending, column_depth="mean")
+        null = _best_border(bd.z, here, bd.bottom_row, not descending)
+        foot = None if b is None or circ is None else _foot_deg(upper, bd, b, descending, circ)
+        above = None if b is None or null is None else b.median_z - null.median_z
+        found[name] = (b, descending) if (_seen(b) and foot is not None
+                                          and foot >= VI_SIDE_DEG and above is not None
+                                          and above >= VI_MIN_DZ) else None
         if details is not None:
             ev = _evidence(b)
-            details[name] = None if ev is None else {**ev, "used": found[name] is not None}
+            details[name] = None if ev is None else {
+                **ev, "null_z": None if null is None else round(null.median_z, 2),
+                "foot_deg": None if foot is None else round(foot, 1),
+                "used": found[name] is not None}
     depth = np.zeros(n_cols)
     for f in found.values():
         if f is not None:
