@@ -362,3 +362,30 @@ def test_a_steep_layer_is_left_by_whichever_edge_the_line_crosses():
     assert 20.0 < t_out < 28.0 and k_out == 0  # out through the top, before it reaches 30
     plain = _layer_span(dataclasses.replace(steep, steep=False), s_k, n_k, 1.0)
     assert plain[1][0] == pytest.approx(40.0)  # the plain rule: on to the bottom
+
+
+def test_beside_the_femur_each_septum_is_a_thin_sheet_of_fascia_seen_along_the_beam():
+    """Anatomy: the VI is wrapped in its epimysium and the vasti are separated from it by
+    fascial planes, hyperechoic lines in transverse images. Each septum is a 0.3 mm sheet of
+    the RF's epimysium's tissue (no brighter) just outside the VI: probe over either side of
+    the femur, a few columns pass it nearly along it, for mm, ending where the VI starts;
+    and it echoes more than the vastus beside it."""
+    from sarco_gui.devices.sim.phantoms import EPIMYSIUM, SEPTUM  # noqa: PLC0415
+
+    assert (SEPTUM.echo, SEPTUM.interface, SEPTUM.speed_m_s) == (
+        EPIMYSIUM.echo, EPIMYSIUM.interface, EPIMYSIUM.speed_m_s)
+    bright = []
+    for s, step in ((-20.0, -1), (8.0, 1)):  # medial: the vastus at lower columns
+        env, truth, _ = render_envelope(THIGH, skin_pose(THIGH, s))
+        top, bot = truth["intermuscular septum top"], truth["intermuscular septum bottom"]
+        vi_top = truth["vastus intermedius top"]
+        seen = np.flatnonzero(np.isfinite(top) & np.isfinite(bot))
+        assert 2 <= seen.size <= 12  # a thin sheet: ≤ 2.4 mm of columns
+        assert (bot[seen] - top[seen]).max() > 5.0  # passed nearly along its length
+        both = seen[np.isfinite(vi_top[seen])]  # it lies outside the VI, ending at its edge
+        assert both.size and np.allclose(bot[both], vi_top[both], atol=0.1)
+        c = seen[np.argmax(bot[seen] - top[seen])]
+        rows = _rows(top[c] + 0.5, bot[c] - 0.5)
+        away = c + step * int(3.0 / DX)  # the vastus beside it, at the same depths
+        bright.append(float(np.mean(env[rows, c])) / float(np.mean(env[rows, away])))
+    assert min(bright) > 1.3, bright

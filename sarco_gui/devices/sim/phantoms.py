@@ -545,15 +545,6 @@ def _vi_profiles(outline: Ellipse, apo_bottom: Profile, femur: Ellipse, s_top: f
     vx, vy = uy, -ux  # across it, toward +s
     c = np.array([femur.cx, femur.cy])
     s = np.arange(-120.0, 120.0 + 0.125, 0.25)
-    # knots every 0.05 mm where the septa run (±15 mm about each side's normal): they are
-    # nearly as steep as the normals, and a 0.3 mm septum lies between two such profiles
-    s_side = [float(outline.surface_coords(*(c + k * femur.a * np.array([vx, vy])))[0])
-              for k in (-1.0, 1.0)]
-    near = np.zeros(len(s), bool)
-    for v in s_side:
-        near |= np.abs(s - v) <= 15.0
-    fine = np.concatenate([v + np.arange(-300, 301) * 0.05 for v in s_side])
-    s = np.unique(np.concatenate([s[~near], fine]))
     x, y, nx, ny = outline.surface_point(s)
     top = apo_bottom(s).copy()
     ends = []

@@ -877,6 +877,9 @@ def _add_echoes(field: np.ndarray, cols: np.ndarray, y_mm: np.ndarray, amp: np.n
     field += add.reshape(C, R).astype(np.complex64)
 
 
+_BONE_BEAD_KEY = 13  # the key the thigh's femur had behind its 12 layers
+
+
 def _specular(field, model: Model, tissues, layers, prop: _Props, paint: _Paint, s_k, n_k,
               y_a, l_a, lines: _ALines, origin, contact: np.ndarray, spec: ProbeSpec) -> None:
     """The specular echo of every boundary where the tissue changes (and at the skin under
@@ -939,7 +942,11 @@ def _specular(field, model: Model, tissues, layers, prop: _Props, paint: _Paint,
     inc = np.where(side, 90.0 - inc, inc)
     factor = _DIFFUSE + (1.0 - _DIFFUSE) * np.exp(-0.5 * (inc / sigma) ** 2)
     bead, bead_phase = _tables().bead, _tables().phase
-    bi = (np.floor(s_b / _BEAD_DS).astype(np.int64) + 977 * (owner + 1)) % _BEAD_N
+    # each boundary's own stretch of the beading: a layer's by its place in the list, a
+    # bone's by its own (not after however many layers the model has: a layer added to a
+    # model leaves its bones' echoes as they were; _BONE_BEAD_KEY keeps the thigh's femur's)
+    key = np.where(owner >= n_layers, _BONE_BEAD_KEY + owner - n_layers, owner + 1)
+    bi = (np.floor(s_b / _BEAD_DS).astype(np.int64) + 977 * key) % _BEAD_N
     amp = refl * factor * bead[bi] * 10.0 ** (-l_a[cols, iv] / 20.0)
     y_disp = y_a[cols, iv]
     y_img = y_disp / lines.k + lines.y0[cols]
