@@ -1,4 +1,6 @@
-"""The rectus femoris's own deep border in a compounded panorama (issue 13).
+"""The rectus femoris's own deep border, and the vastus intermedius's side borders, in a
+compounded panorama (issue 13). The vastus intermedius's (:func:`vi_curves`) reuse the band,
+ridge map and minimal paths below with the differences its docstring gives.
 
 Between the fascia (the superficial aponeurosis's lower edge) and the deep aponeurosis (its
 upper edge) lie the rectus femoris and, beside it, the vasti; the rectus femoris is a lens
