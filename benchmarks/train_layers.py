@@ -281,7 +281,11 @@ def main(argv=None) -> int:
         # the scanner-frame path's deep classifier is kept as it was shipped (layers 1.1):
         # its picks on the project's own frames are checked on the twin, not on this set
         shipped = json.loads(L.MODEL_PATH.read_text())
-        model["scan_deep"] = shipped.get("scan_deep", shipped["deep"])
+        if "scan_deep" not in shipped:
+            print("train_layers: the shipped model has no scan_deep classifier to keep",
+                  file=sys.stderr)
+            return 1
+        model["scan_deep"] = shipped["scan_deep"]
         model["features"] = {"superficial": L.SUP_FEATURES, "deep": L.DEEP_FEATURES}
         model["trained_on"] = "dltrack-apo dev set, 192 images (benchmarks/train_layers.py)"
         L.MODEL_PATH.write_text(json.dumps(model, separators=(",", ":")) + "\n")

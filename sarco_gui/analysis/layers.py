@@ -50,8 +50,9 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.3"  # 1.3 — images of any scanner: the deep aponeurosis chosen with the texture's change across it (the fascicles' orientation in
-# the muscle above against the tissue below, :func:`pair_texture`). 1.2 — the scanner's own
+ALGORITHM = "layers 1.3"  # 1.3 — images of any scanner: the deep aponeurosis chosen with the
+# texture's change across it (the fascicles' orientation in the muscle above against the
+# tissue below, :func:`pair_texture`). 1.2 — the scanner's own
 # frames: the rectus femoris measured where it lies on the deep aponeurosis, between its own
 # deep borders (not found where none is seen: the vasti under the fascia); the bean-curd
 # block's end found under its upper surface, its end face the lower boundary near it; a band's
@@ -628,6 +629,9 @@ def _ensemble(model: dict, X) -> np.ndarray:
     tree evaluated at once, each padded to a complete tree of the ensemble's depth."""
     X = np.atleast_2d(np.asarray(X, np.float64))
     feat, thr, leaves, depth = _complete_trees(model)
+    if len(X) and feat.size and int(feat.max()) >= X.shape[1]:
+        raise ValueError(f"the layer model's trees read feature {int(feat.max())} but only "
+                         f"{X.shape[1]} were given: a model and code of different versions")
     n_trees = feat.shape[0]
     k = np.zeros((len(X), n_trees), np.intp)  # heap index, per sample and tree
     t = np.arange(n_trees)[None, :]
@@ -779,7 +783,7 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
         # the scanner's frames keep their own deep classifier (the model's "scan_deep", that
         # of layers 1.1) when the model has one: retraining for other scanners' images does
         # not change what is picked on ours
-        pd = _ensemble(mdl.get("scan_deep", mdl["deep"]),
+        pd = _ensemble(mdl["scan_deep"] if "scan_deep" in mdl else mdl["deep"],
                        [deep_features(feats, sup, j) for j in below])
         j = below[int(np.argmax(pd))]
         if pd.max() >= MIN_PROBABILITY:
@@ -1637,21 +1641,22 @@ def _extend_trace(out: np.ndarray, echo, start: int, step: int, slope: float,
                   window) -> None:
     """Extend a traced line (rows per column, ``out``) from column ``start`` in direction
     ``step``: at each column the echo (``echo(c, lo, hi)``: a row or None) is looked for in
-    ``window(predicted row, slope)``; found, it is taken and the slope updated (``mix``: the
-    weights of the old slope and of the step's); not found, the prediction runs on, up to
-    ``max_gap`` columns."""
+    ``window(predicted row, slope)`` (``slope``: rows per step in that direction); found, it is
+    taken and the slope updated (``mix``: the weights of the old slope and of the slope from
+    the last echo found, over the gap); not found, the prediction runs on, up to ``max_gap``
+    columns."""
     c0, c1 = cols
-    y = float(out[start])
+    found = float(out[start])  # the row of the last echo found; ``slope`` is rows per step
     c, miss = start + step, 0
     while c0 <= c < c1 and miss <= max_gap:
-        pred = y + slope
+        pred = found + (miss + 1) * slope
         k = echo(c, *window(pred, slope))
         if k is not None:
             out[c] = k
-            slope = mix[0] * slope + mix[1] * (k - y) / (miss + 1)
-            y, miss = float(k), 0
+            slope = mix[0] * slope + mix[1] * (k - found) / (miss + 1)  # over the gap
+            found, miss = float(k), 0
         else:
-            y, miss = y + slope, miss + 1
+            miss += 1
         c += step
 
 
@@ -1739,7 +1744,8 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
     out[near] = crest[near]
     for step in (-1, 1):
         start = int(near[0] if step < 0 else near[-1])
-        slope = float(np.polyfit(near, crest[near], 1)[0]) if near.size >= 3 else 0.0
+        # rows per column to the right; per step, its sign follows the direction
+        slope = step * float(np.polyfit(near, crest[near], 1)[0]) if near.size >= 3 else 0.0
         _extend_trace(out, echo, start, step, slope, (c0, c1), TRACE_GAP, (0.7, 0.3),
                 lambda pred, sl: (int(math.floor(pred - TRACE_SEARCH_ROWS - abs(sl))),
                                   int(math.ceil(pred + TRACE_SEARCH_ROWS + abs(sl)))))

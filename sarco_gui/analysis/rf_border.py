@@ -104,6 +104,8 @@ def _ridge_z(band: np.ndarray, valid: np.ndarray, sigmas_mm=RIDGE_SIGMAS_MM,
     ridge = sato(img, sigmas=[s / DU_MM for s in sigmas_mm], black_ridges=False,
                  mode="reflect")
     v = ridge[valid]
+    if v.size == 0:  # nothing of the band is covered: no evidence anywhere
+        return np.zeros(band.shape)
     med = float(np.median(v))
     mad = float(np.median(np.abs(v - med))) * 1.4826 or 1.0
     return np.where(valid, (ridge - med) / mad, 0.0)
@@ -169,7 +171,8 @@ def _band(image, coverage, origin_mm, pixel_mm, upper: BoundaryCurve,
           lower: BoundaryCurve, sigmas_mm=RIDGE_SIGMAS_MM, along_mm: float = 0.0
           ) -> _Band | None:
     ru, rl = np.asarray(upper.radius_mm, float), np.asarray(lower.radius_mm, float)
-    if len(ru) != len(rl) or upper.centre != lower.centre:
+    if (len(ru) != len(rl) or upper.centre != lower.centre
+            or upper.angle0_deg != lower.angle0_deg):
         raise ValueError("the two curves must share their bins and centre")
     ok = np.isfinite(ru) & np.isfinite(rl) & (ru > rl)
     if ok.sum() < 8:

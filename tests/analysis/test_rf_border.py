@@ -107,3 +107,12 @@ def test_curves_of_other_bins_are_refused():
     up, low, _ = _curves()
     with pytest.raises(ValueError):
         rf_lower_curve(img, cover, origin, PX, up, BoundaryCurve(CENTRE, A0, low.radius_mm[1:]))
+
+
+def test_curves_shifted_by_a_bin_are_refused():
+    """The same number of bins starting at another angle are not the same bins."""
+    img, cover, origin = _panorama(border=1.0)
+    up, low, _ = _curves()
+    with pytest.raises(ValueError):
+        rf_lower_curve(img, cover, origin, PX, up,
+                       BoundaryCurve(CENTRE, A0 + 0.25, low.radius_mm))
