@@ -52,7 +52,8 @@ __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", 
 
 ALGORITHM = "layers 1.3"  # 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
-# tissue below, :func:`pair_texture`). 1.2 — the scanner's own
+# tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
+# one end of the fascia, the strongest. 1.2 — the scanner's own
 # frames: the rectus femoris measured where it lies on the deep aponeurosis, between its own
 # deep borders (not found where none is seen: the vasti under the fascia); the bean-curd
 # block's end found under its upper surface, its end face the lower boundary near it; a band's
@@ -775,6 +776,15 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
                 and _clear_of_skin(lines[k], cands.scale, r0, spacing)), None)
     if sup is None:
         return list(zip(kinds, lines, probs, strict=True))
+    # straight lines of other slopes through one end of the same band (a tilted or curved
+    # fascia, found by the projections as a fan from where it is clearest): the strongest of
+    # them is the band, the others cross it (the first, shallower, would be trimmed to where
+    # it lies on the band)
+    fan = [k for k in range(sup + 1, last) if usable[k]
+           and lines[k].features["coverage"] >= 0.5
+           and _same_end(lines[sup], lines[k], FAN_ROWS)
+           and _clear_of_skin(lines[k], cands.scale, r0, spacing)]
+    sup = max([sup, *fan], key=lambda k: lines[k].features["strength"])
     kinds[sup] = "superficial aponeurosis"
     feats = [c.features for c in lines]
     below = [j for j in range(sup + 1, last) if usable[j]]
@@ -807,6 +817,15 @@ def _clear_of_skin(c: Candidate, scale: float, r0: int, spacing) -> bool:
     if not seen.any():
         return True
     return float((c.rows[seen].min() / scale + r0) * spacing[0]) > SCAN_SKIN_MM
+
+
+FAN_ROWS = 3.0  # working rows: two lines whose rows at one end are this close share it
+
+
+def _same_end(c: Candidate, d: Candidate, rows: float) -> bool:
+    """``c`` and ``d`` meet at the first or the last working column (within ``rows``)."""
+    return bool(abs(float(c.rows[0]) - float(d.rows[0])) <= rows
+                or abs(float(c.rows[-1]) - float(d.rows[-1])) <= rows)
 
 
 def _refollow(R: np.ndarray, c: Candidate, passes: int = 2) -> None:

@@ -163,3 +163,27 @@ def test_bean_curd_corner_found_within_a_column():
         n += 1
         good += abs(corner - end) <= 1.5
     assert good >= n - 1, f"{good} of {n}"
+
+
+def test_the_fascia_is_followed_where_it_tilts_past_the_frame():
+    """Poses of a thigh sweep (θ 4.5 and 7°: the fascia descends across the frame): the
+    projections find a fan of straight lines through its left end, and the strongest is the
+    fascia — taken first, a shallower one rising across it was trimmed to where it lay on the
+    fascia (58 – 104 of 176 columns), and the panorama's fat outline ended there."""
+    from sarco_gui.devices.sim.ultrasound import probe_pose
+
+    model, spec = get_model("thigh"), ProbeSpec()
+    for k, (th, r, psi) in enumerate(((4.5034, 44.0818, -10.9644), (7.0034, 44.3287, -12.0764))):
+        img, truth, _ = render_frame(model, probe_pose(th, r, psi), spec,
+                                     np.random.default_rng(11 + k))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            a = analyse(img, spec.spacing_mm, scan_subject="thigh")
+        fascia = a.line("superficial aponeurosis")
+        assert fascia is not None
+        want = truth["fascia lata top"] / spec.spacing_mm[0] - 0.5
+        meets = np.isfinite(want)
+        found = np.isfinite(fascia.top) & meets
+        assert found.sum() >= 0.85 * meets.sum(), (found.sum(), meets.sum())
+        err = np.abs(fascia.top - want)[found] * spec.spacing_mm[0]
+        assert np.median(err) <= 0.2
