@@ -430,6 +430,13 @@ by :mod:`sarco_gui.analysis.layers`; the rectus femoris's own border by
 it."""
 
 
+def _layers_algorithm() -> str:
+    """The frame analysis the outlines were drawn on (``layers.ALGORITHM``)."""
+    from sarco_gui.analysis.layers import ALGORITHM  # noqa: PLC0415
+
+    return ALGORITHM
+
+
 def session_subject(meta: dict) -> str:
     """What the session scanned, as the outlines know it: the twin's phantom, or a thigh."""
     from sarco_gui.store.catalog import simulated_phantom  # noqa: PLC0415
@@ -464,7 +471,8 @@ def make_panorama(folder: str | Path, *, out: str | Path | None = None,
                              panorama=info.panorama)
         outs = auto["outlines"]
         info.meta.update({
-            "outline_algorithm": OUTLINE_ALGORITHM, "subject": subject,
+            "outline_algorithm": OUTLINE_ALGORITHM, "layers_algorithm": _layers_algorithm(),
+            "subject": subject,
             "outline_centre_mm": auto["centre_mm"],
             "n_frames_analysed": auto.get("n_frames_analysed", 0),
             "outlines": {k: v.as_dict()["polygon_mm"] for k, v in outs.items()},
