@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.ndimage import gaussian_filter
 
 from sarco_gui.analysis.csa import BIN_DEG, BoundaryCurve, boundary_distances, region_outline
 from sarco_gui.analysis.rf_border import MIN_Z, rf_lower_curve
+from tests.analysis.synthetic_panorama import polar_grid, speckle
 
 PX = 0.15
 CENTRE = (0.0, -60.0)
@@ -43,19 +43,8 @@ def _panorama(border: float, seed: int = 3):
     x0, x1, y0, y1 = -45.0, 45.0, -8.0, 20.0
     xs = np.arange(x0, x1, PX)
     ys = np.arange(y1, y0, -PX)
-    X, Y = np.meshgrid(xs, ys)
-    dx, dy = X - CENTRE[0], Y - CENTRE[1]
-    R = np.hypot(dx, dy)
-    A = np.degrees(np.arctan2(dx, dy))
-    # speckle: complex Gaussian fields blurred like a pulse (0.2 mm axial, 0.4 mm lateral),
-    # four of them compounded
-    speck = np.zeros(X.shape)
-    for _ in range(4):
-        re, im = (gaussian_filter(rng.standard_normal(X.shape), (0.2 / PX, 0.4 / PX))
-                  for _ in range(2))
-        speck += np.hypot(re, im)
-    speck = 40.0 * speck / speck.mean()
-    img = speck.copy()
+    X, Y, R, A = polar_grid(xs, ys, CENTRE)
+    img = speckle(X.shape, rng, PX)
     # the fascia (1 mm above R_FASCIA) and the deep aponeurosis (1 mm below the gap)
     r_apo = R_FASCIA - _gap(A)
     img[(R > R_FASCIA) & (R < R_FASCIA + 1.0)] += 160.0

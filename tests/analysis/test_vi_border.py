@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.ndimage import gaussian_filter
 
 from sarco_gui.analysis.csa import BIN_DEG, BoundaryCurve, region_outline
 from sarco_gui.analysis.rf_border import MIN_Z, vi_curves
+from tests.analysis.synthetic_panorama import polar_grid, speckle
 
 PX = 0.15
 CENTRE = (0.0, -60.0)
@@ -36,16 +36,8 @@ def _panorama(septum: float, seed: int = 5):
     rng = np.random.default_rng(seed)
     xs = np.arange(-35.0, 35.0, PX)
     ys = np.arange(8.0, -48.0, -PX)
-    X, Y = np.meshgrid(xs, ys)
-    dx, dy = X - CENTRE[0], Y - CENTRE[1]
-    R = np.hypot(dx, dy)
-    A = np.degrees(np.arctan2(dx, dy))
-    speck = np.zeros(X.shape)
-    for _ in range(4):  # speckle blurred like a pulse (0.2 mm axial, 0.4 mm lateral)
-        re, im = (gaussian_filter(rng.standard_normal(X.shape), (0.2 / PX, 0.4 / PX))
-                  for _ in range(2))
-        speck += np.hypot(re, im)
-    img = 40.0 * speck / speck.mean()
+    X, Y, R, A = polar_grid(xs, ys, CENTRE)
+    img = speckle(X.shape, rng, PX)
     img[(R > R_APO) & (R < R_APO + 1.0)] += 160.0
     bx, by, br = BONE
     rb = np.hypot(X - bx, Y - by)
