@@ -1054,6 +1054,8 @@ fascia and aponeuroses are thinner than this)."""
 DISPLAY_RANGE_DB = 50.0
 """The scanner's frames: the dynamic range its grey levels span (0–255 = this many dB of echo
 amplitude); edges are placed on the envelope it maps back to."""
+LOG_PER_GREY = DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0
+"""The envelope's natural log per grey level (the display's log compression undone)."""
 ECHO_RATIO = 2.0
 """A boundary's specular echo is this many times the envelope of the tissue beside it."""
 STEP_GAP_PULSES = 3.0
@@ -1353,7 +1355,7 @@ def _block_end_face(img: np.ndarray, sup: Line, deep: Line, spacing) -> Line | N
     # on the echo's intensity (the display's log compression undone): a step of the mean
     # intensity blurred by the beam is halfway at the boundary (on the grey levels, their
     # log, it is halfway 1 σ of the beam toward the gel)
-    k = 1.0 * DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0
+    k = LOG_PER_GREY
     g = np.exp(img.astype(np.float32) * np.float32(k) - np.float32(k * 255.0))
     lv = np.arange(int(round(1.5 / lat)), int(round(6.0 / lat)))
     inner = corner + toward * lv
@@ -1447,9 +1449,8 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
         reach = max(4, int(round(BAND_REACH_MM / spacing[0])))
         # echoes are placed on the envelope: the display's log compression undone
         E = np.full_like(img, np.nan)
-        E[r0:r1, c0:c1] = _blur(
-            np.exp(img[r0:r1, c0:c1] * (DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)),
-            sig_ax, EDGE_LATERAL * sig_ax)
+        envelope = np.exp(img[r0:r1, c0:c1] * LOG_PER_GREY)  # (the bone's trace blurs it too)
+        E[r0:r1, c0:c1] = _blur(envelope, sig_ax, EDGE_LATERAL * sig_ax)
     echo_seen: dict[str, np.ndarray] = {}
     for kind, c, _p in classified:
         rows = _full_rows(c, scale, box, W)
@@ -1463,8 +1464,7 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
             Sb, Eb = (np.full_like(img, np.nan) for _ in range(2))
             Sb[r0:r1, c0:c1] = _blur(img[r0:r1, c0:c1], sig_ax, sig_ax)
-            Eb[r0:r1, c0:c1] = _blur(np.exp(img[r0:r1, c0:c1] * (
-                DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)), sig_ax, sig_ax)
+            Eb[r0:r1, c0:c1] = _blur(envelope, sig_ax, sig_ax)
             traced = _trace_bone(Sb, rows, box, spacing)
             crest, top, bot = _echo_edges(Sb, Eb, traced, scale, reach, trim=True,
                                           pulse_sigma=pulse)
@@ -1600,7 +1600,7 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
     rows leaves. NaN where the bone is not seen."""
     r0, r1, c0, c1 = box
     ax = spacing[0]
-    ratio = math.log(ECHO_RATIO) / (DISPLAY_RANGE_DB / 20.0 * math.log(10.0) / 255.0)
+    ratio = math.log(ECHO_RATIO) / LOG_PER_GREY
     near, far = (max(2, int(round(v / ax))) for v in BONE_SHADOW_MM)
 
     def echo(c: int, lo: int, hi: int) -> int | None:
