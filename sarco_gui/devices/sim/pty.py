@@ -27,6 +27,7 @@ from sarco_gui.config import SimSerialConfig
 from sarco_gui.devices.sim.clock import SimClock
 from sarco_gui.devices.sim.endpoint import FirmwareEndpoint
 from sarco_gui.devices.transport import SerialTransport
+from sarco_gui.errors import DeviceError
 
 __all__ = ["PtyServer", "UsbSerialDelay"]
 
@@ -113,11 +114,19 @@ class PtyServer:
             self._marks.clear()
         return self.port
 
+    def _current_path(self, _spec: str) -> str:
+        """The path the host opens: none while vanished, as a pulled adapter's device node is
+        gone — the kernel may give the old pty's number to another process's new pty
+        meanwhile, and a host reopening the old path would take that one (seen: a test's
+        reopening transport held another test's motion port)."""
+        if self.vanished:
+            raise DeviceError(f"{self.port}: not plugged in")
+        return self.port
+
     def host_transport(self, baudrate: int, reopen_s: float = 0.0) -> SerialTransport:
         """The host's transport to this pty (pyserial, with its reader thread); with
         ``reopen_s`` it reopens the pty's current path after :meth:`vanish`."""
-        tr = SerialTransport(self.port, baudrate, reopen_s=reopen_s,
-                             resolve=lambda _spec: self.port)
+        tr = SerialTransport(self.port, baudrate, reopen_s=reopen_s, resolve=self._current_path)
         self._host_tr = tr
         if self.clock.lockstep:
             # the host's driver handles each step's bytes before simulated time moves on (the
