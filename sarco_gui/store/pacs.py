@@ -232,13 +232,22 @@ def _associate(pacs: PacsAddress, sop_classes: Sequence[str]):
         if prim is not None and hasattr(prim, "result"):
             seen["rsp"] = prim
 
+    def on_pdu(event) -> None:
+        # The A-ASSOCIATE-RJ as it arrives (the reader's thread). pynetdicom 3.0 loses it when
+        # the PACS closes the connection right after it and its own thread is slow to look
+        # (`_negotiate_as_requestor` sees the socket closed, "aborts", and never reads the
+        # reply queued for it): measured here under the suite's load against Orthanc.
+        if type(event.pdu).__name__ == "A_ASSOCIATE_RJ":
+            seen["rj"] = event.pdu
+
     ae = _ae(pacs, sop_classes)
     tls_args = None
     if pacs.tls is not None:
         tls_args = (pacs.tls.context(), pacs.host)
     try:
         assoc = ae.associate(pacs.host, pacs.port, ae_title=pacs.called_aet,
-                             tls_args=tls_args, evt_handlers=[(evt.EVT_ACSE_RECV, on_acse)])
+                             tls_args=tls_args, evt_handlers=[(evt.EVT_ACSE_RECV, on_acse),
+                                                              (evt.EVT_PDU_RECV, on_pdu)])
     except ssl.SSLError as exc:
         raise PacsError(f"{pacs}: the TLS handshake failed ({_ssl_reason(exc)})") from None
     except OSError as exc:
@@ -246,7 +255,9 @@ def _associate(pacs: PacsAddress, sop_classes: Sequence[str]):
     if assoc.is_established:
         return assoc
     rsp = seen.get("rsp")
-    if assoc.is_rejected and rsp is not None:
+    if rsp is None and seen.get("rj") is not None:
+        rsp = seen["rj"].to_primitive()  # rejected, though pynetdicom missed it (above)
+    if getattr(rsp, "result", None) in (0x01, 0x02):
         why = f"{rsp.reason_str} ({rsp.source_str.lower()})"
         if rsp.result == 0x02:
             raise _Unreachable(f"the PACS rejected the association for now: {why}")

@@ -164,3 +164,64 @@ def test_bad_addresses_and_titles_are_one_line(exported, capsys):
         assert err.count("\n") == 1 and message in err, (args, err)
     with pytest.raises(PacsError, match="nothing to send"):
         send_files([], pacs(104))
+
+
+class _Rejector:
+    """A PACS that answers every A-ASSOCIATE-RQ with an A-ASSOCIATE-RJ (permanent, service user,
+    called AE title not recognised) and closes the connection at once, as Orthanc does."""
+
+    RJ = bytes([0x03, 0x00, 0, 0, 0, 4, 0x00, 0x01, 0x01, 0x07])
+
+    def __init__(self):
+        import socket
+
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        self.sock.settimeout(0.2)
+        self.stopped = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self):
+        while not self.stopped.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                continue
+            with conn:
+                conn.settimeout(2.0)
+                try:
+                    head = conn.recv(6)
+                except OSError:
+                    continue
+                if head[:1] == b"\x01":  # the A-ASSOCIATE-RQ (the first probe sends nothing)
+                    conn.sendall(self.RJ)
+
+    def stop(self):
+        self.stopped.set()
+        self.thread.join(timeout=2)
+        self.sock.close()
+
+
+def test_a_rejection_is_said_even_when_the_pacs_closes_before_pynetdicom_looks(
+        exported, monkeypatch):
+    # pynetdicom 3.0's requestor thread, slow (a loaded machine), finds the socket the PACS
+    # closed after its A-ASSOCIATE-RJ and "aborts" without reading the reply: our send must
+    # still say it was rejected and why (seen in the suite against Orthanc under load).
+    from pynetdicom import acse
+
+    send_request = acse.ACSE.send_request
+
+    def slow(self, *a, **kw):
+        send_request(self, *a, **kw)
+        time.sleep(0.5)
+
+    monkeypatch.setattr(acse.ACSE, "send_request", slow)
+    _, res = exported
+    pacs_rj = _Rejector()
+    try:
+        with pytest.raises(PacsError, match="rejected the association: Called AE title not "
+                                            "recognised"):
+            send_files([f.path for f in res.files], pacs(pacs_rj.port))
+    finally:
+        pacs_rj.stop()
