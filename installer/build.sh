@@ -73,7 +73,8 @@ if [ "${SARCO_BUILD_SKIP_CHECK:-0}" = 1 ]; then
 fi
 say "3/3 checking the frozen bundle from a copy, in an empty environment"
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/sarco-bundle-check.XXXXXX")
-trap 'rm -rf "$tmp"' EXIT
+checks=$(mktemp -d "${TMPDIR:-/tmp}/sarco-bundle-verdicts.XXXXXX")
+trap 'rm -rf "$tmp" "$checks"' EXIT
 cp -a "$BUNDLE" "$tmp/sarco_gui"
 mkdir -p "$tmp/home"
 # nothing of this shell's environment: no PYTHONPATH, no virtual environment, no display
@@ -88,17 +89,21 @@ say "frozen: sarco devices --check: $(grep -c " ok " <<< "$devices") devices ok"
 # the self-test: offscreen as CI and a headless PC run it, then under X (Xvfb: the xcb platform
 # plugin, OpenGL through Mesa, the 3D view) where xvfb-run is installed (setup.sh test installs it)
 selftest() {  # $1: label; the rest: the command's prefix before ./sarco_gui/sarco-gui
-  local label=$1 verdict rc t
+  local label=$1 rc t before
   shift
   t=$(now)
+  mapfile -t before < <(ls -A "$tmp")  # what is there already; the self-test must add nothing
   set +e
-  verdict=$(cd "$tmp" && "${NICE[@]}" "${clean[@]}" "$@" ./sarco_gui/sarco-gui --self-test \
-    2> "$tmp/stderr")
+  (cd "$tmp" && "${NICE[@]}" "${clean[@]}" "$@" ./sarco_gui/sarco-gui --self-test \
+    > "$checks/verdict" 2> "$checks/stderr")
   rc=$?
   set -e
-  echo "$verdict"
-  if [ "$rc" -ne 0 ] || ! grep -q "self-test: PASS" <<< "$verdict"; then
-    tail -n 40 "$tmp/stderr" >&2
+  cat "$checks/verdict"
+  # the verdict judged as the suite once judged the source tree's run: one PASS line, enough
+  # frames, the block's thickness measured, nothing left in its temporary folder
+  if ! "$VENV/bin/python" installer/check_selftest.py "$rc" "$checks/verdict" "$tmp" \
+      "${before[@]}" >&2; then
+    tail -n 40 "$checks/stderr" >&2
     local log_file
     log_file=$(find "$tmp/home" -name sarco.log 2>/dev/null | head -n 1)
     [ -n "$log_file" ] && tail -n 30 "$log_file" >&2

@@ -1,12 +1,12 @@
-"""``sarco-gui --self-test`` from the source tree, run as the frozen bundle runs it (through
-``installer/sarco_entry.py``, in its own process): every simulated device through its real
-transport (the firmware twins on pseudo-terminals, pyrealsense2's software device, the
-ultrasound stream), the window, a short scan from its process (θ −5 … 0°, the faithful twin:
-1 ms physics, 1280 × 720 depth, 10 fps B-mode) and the session read back; and its failures,
-each one line and exit status 1. The frozen bundle's own run is installer/build.sh's (CI)."""
+"""``sarco-gui --self-test``: its failures, each one line and exit status 1, and how CI judges
+its pass. The whole self-test's pass (every simulated device through its real transport, the
+window, a short scan on the faithful twin, the session read back, 15 – 20 s of a core) is run
+by CI's installer stage on the frozen bundle, offscreen and under X (installer/build.sh), or on
+the source tree where the bundle cannot be built (.ci/run), and judged there by
+installer/check_selftest.py, whose rules are tested here."""
 
 import dataclasses
-import os
+import importlib.util
 import re
 import subprocess
 import sys
@@ -18,24 +18,52 @@ from sarco_gui.app import parse_gui_args
 from sarco_gui.gui.selftest import PREFIX, run_self_test, self_test_config
 
 REPO = Path(__file__).resolve().parents[1]
-ENTRY = REPO / "installer" / "sarco_entry.py"
-PASS = re.compile(rf"^{PREFIX}: PASS \(Qt offscreen, devices 4/4, window drawn, scan done, "
-                  r"(\d+) frames, session read back, auto thickness (\d+\.\d) mm\) in \d+ s$")
+_spec = importlib.util.spec_from_file_location("check_selftest",
+                                               REPO / "installer" / "check_selftest.py")
+check = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(check)
+
+GOOD = (f"{PREFIX}: PASS (Qt offscreen, devices 4/4, window drawn, scan done, 47 frames, "
+        "session read back, auto thickness 12.7 mm) in 19 s")
 
 
-def test_self_test_passes_in_one_line_from_source(tmp_path):
-    env = {**os.environ, "QT_QPA_PLATFORM": "offscreen",
-           "PYTHONPATH": str(REPO), "TMPDIR": str(tmp_path)}
-    r = subprocess.run([sys.executable, str(ENTRY), "--self-test"], cwd=tmp_path, env=env,
-                       capture_output=True, text=True, timeout=300)
-    lines = r.stdout.splitlines()
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert len(lines) == 1, r.stdout
-    m = PASS.match(lines[0])
-    assert m, lines[0]
-    assert int(m.group(1)) >= 20  # 5° of sweep at 10 frames a second
-    assert abs(float(m.group(2)) - 12.7) < 1.0  # the bean curd block (12.7 mm), measured
-    assert list(tmp_path.iterdir()) == []  # its temporary folder is gone, nothing left behind
+def test_the_checker_passes_a_good_run_and_says_what_is_wrong_with_a_bad_one(tmp_path):
+    assert check.judge(0, GOOD + "\n") is None
+    assert check.judge(0, GOOD.replace("offscreen", "xcb")) is None
+    for status, out, why in (
+        (1, f"{PREFIX}: FAIL: devices: motion controller: FAILED", "exit status 1: "),
+        (0, "", "0 lines printed"),
+        (0, GOOD + "\nTraceback", "2 lines printed"),
+        (0, GOOD.replace("PASS", "FAIL"), "not a PASS line"),
+        (0, GOOD.replace("devices 4/4", "devices 3/4"), "not a PASS line"),
+        (0, GOOD.replace("47 frames", "12 frames"), "12 frames recorded, fewer than 20"),
+        (0, GOOD.replace("12.7 mm", "9.4 mm"), "auto thickness 9.4 mm, not the block's"),
+    ):
+        wrong = check.judge(status, out)
+        assert wrong is not None and why in wrong and "\n" not in wrong, (out, wrong)
+    (tmp_path / "sarco_gui").mkdir()
+    assert check.judge(0, GOOD, tmp_path, ("sarco_gui",)) is None
+    (tmp_path / "sarco-scan-x1").mkdir()
+    assert "left behind in its temporary folder" in check.judge(0, GOOD, tmp_path, ("sarco_gui",))
+
+
+def test_the_checker_is_a_command_with_one_line_and_its_status(tmp_path):
+    verdict = tmp_path / "verdict"
+    verdict.write_text(GOOD + "\n")
+    ok = subprocess.run([sys.executable, str(REPO / "installer" / "check_selftest.py"), "0",
+                         str(verdict)], capture_output=True, text=True)
+    assert ok.returncode == 0 and ok.stdout.count("\n") == 1
+    bad = subprocess.run([sys.executable, str(REPO / "installer" / "check_selftest.py"), "3",
+                          str(verdict)], capture_output=True, text=True)
+    assert bad.returncode == 1 and bad.stdout.startswith("check: self-test FAILED: exit status 3")
+
+
+def test_ci_judges_every_self_test_pass_with_the_checker():
+    """The frozen runs (build.sh) and the source tree's fallback (.ci/run) both go through it."""
+    build = (REPO / "installer" / "build.sh").read_text()
+    ci = (REPO / ".ci" / "run").read_text()
+    assert re.search(r"check_selftest\.py \"\$rc\" \"\$checks/verdict\" \"\$tmp\"", build)
+    assert "sarco_entry.py\" --self-test" in ci and "check_selftest.py \"$?\"" in ci
 
 
 def test_the_option_is_parsed():
