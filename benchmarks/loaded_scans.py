@@ -88,10 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     config = None
     if args.hogs is None:
         args.hogs = 1 if args.quick else (os.cpu_count() or 2)
-    if args.quick:  # a short sweep, the faithful pty link, a lighter depth mode
+    if args.quick:  # a short sweep, the faithful pty link, a lighter depth mode, the scan
+        # plane near the linear guide's home (1 s of travel there, not 7.5 s, as in the GUI tests)
         args.fast, args.real = 1, 0
         config = root / "short.toml"
         config.write_text("[scan]\ntheta_start_deg = -10.0\ntheta_end_deg = 0.0\n"
+                          "[capture]\nscan_z_mm = 25.0\n"
                           "[devices]\nsim_camera_mode = \"848x480\"\n")
     hogs = _hogs(args.hogs)
     results = []

@@ -85,7 +85,7 @@ LONG_FILES = {
     "tests/gui/test_plot_stability.py": 30, "tests/gui/test_scan_window_failures.py": 27,
     "tests/devices/test_camera_twin.py": 25, "tests/gui/test_scan_summary.py": 24,
     "tests/engine/test_calibrate_all.py": 20, "tests/gui/test_calibration_window.py": 20,
-    "tests/test_selftest.py": 22, "tests/store/test_panorama_thigh.py": 25,
+    "tests/store/test_panorama_thigh.py": 25,
 }
 
 

@@ -287,8 +287,9 @@ class SessionWriter:
             raise
         if r.truth is not None:
             truth = {"spacing_mm": list(r.spacing_mm),
-                     "boundaries_mm": {k: [None if np.isnan(v) else round(float(v), 4)
-                                           for v in arr] for k, arr in r.truth.items()}}
+                     "boundaries_mm": {k: [None if v != v else round(v, 4)  # v != v: NaN
+                                           for v in np.asarray(arr, dtype=float).tolist()]
+                                       for k, arr in r.truth.items()}}
             tj = self.folder / "frames" / f"frame_{r.index:06d}.truth.json"
             with self._writing(tj):
                 tj.write_text(json.dumps(truth))
