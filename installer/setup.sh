@@ -208,5 +208,6 @@ case "$mode" in
     "$VENV/bin/python" -m compileall -q -j 0 sarco_gui tests benchmarks >/dev/null
     # one worker per core, each test file on one worker (its session fixtures built once);
     # SARCO_TEST_WORKERS=0 runs everything in this process
-    exec "$VENV/bin/python" -m pytest -n "${SARCO_TEST_WORKERS:-auto}" --dist loadfile "$@" ;;
+    exec "$VENV/bin/python" -m pytest -n "${SARCO_TEST_WORKERS:-auto}" --dist loadfile \
+      --no-loadscope-reorder "$@" ;;
 esac

@@ -73,19 +73,26 @@ def fast_twin(cfg):
     return dataclasses.replace(cfg, devices=dataclasses.replace(cfg.devices, **FAST_TWIN))
 
 
-# pytest-xdist's --dist loadfile hands whole files to the workers in collection order, each
-# worker taking the next when it is free; a long file collected last leaves one core idle at the
-# end. So the longest files (measured, seconds on this 2-core machine) are collected first, the
-# longest-processing-time-first rule; the others keep their order.
+# pytest-xdist's --dist loadfile hands whole files to the workers, each worker taking the next
+# when it is free; a long file collected last leaves one core idle at the end. So the longest
+# files are collected first (the longest-processing-time-first rule; the others keep their
+# order), and installer/setup.sh passes --no-loadscope-reorder: since xdist 3.8 the files are
+# otherwise re-sorted by their number of tests, which put these last (measured: one worker idle
+# for the last 130 s of a run on a busy machine, the other still in the scan-window files).
+# Seconds of one worker, measured on a busy 2-core machine (only their order matters).
 LONG_FILES = {
-    "tests/engine/test_scan.py": 75, "tests/engine/test_safety.py": 60,
-    "tests/gui/test_scan_window.py": 50, "tests/test_benchmarks.py": 50,
-    "tests/engine/test_cli_scan.py": 45, "tests/gui/test_scan_safety.py": 45,
-    "tests/test_loaded_scans.py": 36, "tests/gui/test_scan_progress.py": 30,
-    "tests/gui/test_plot_stability.py": 30, "tests/gui/test_scan_window_failures.py": 27,
-    "tests/devices/test_camera_twin.py": 25, "tests/gui/test_scan_summary.py": 24,
-    "tests/engine/test_calibrate_all.py": 20, "tests/gui/test_calibration_window.py": 20,
-    "tests/store/test_panorama_thigh.py": 25,
+    "tests/engine/test_safety.py": 108, "tests/gui/test_scan_window.py": 64,
+    "tests/test_benchmarks.py": 59, "tests/engine/test_scan.py": 58,
+    "tests/gui/test_scan_safety.py": 42, "tests/test_loaded_scans.py": 34,
+    "tests/engine/test_cli_scan.py": 34, "tests/engine/test_calibrate_force_axes.py": 31,
+    "tests/store/test_panorama_thigh.py": 27, "tests/engine/test_steps.py": 26,
+    "tests/gui/test_plot_stability.py": 26, "tests/gui/test_review.py": 23,
+    "tests/gui/test_panorama_view.py": 19, "tests/engine/test_calibration_in_force.py": 18,
+    "tests/engine/test_calibrate_probe.py": 15, "tests/devices/test_motion_twin.py": 15,
+    "tests/devices/test_camera_replay.py": 14, "tests/devices/test_camera_twin.py": 14,
+    "tests/engine/test_calibrate_all.py": 13, "tests/gui/test_scan_window_failures.py": 12,
+    "tests/devices/test_links.py": 11, "tests/test_support.py": 11,
+    "tests/gui/test_scan_progress.py": 10, "tests/gui/test_scan_summary.py": 10,
 }
 
 
