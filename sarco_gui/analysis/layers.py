@@ -17,8 +17,11 @@ real images are in ``docs/measurement.md``; in short:
 4. **Which line is which.** Lines are ordered by depth; the skin is a line at the top of the
    region, the aponeuroses the strong, long lines below it (a boosted-tree classifier on each
    line's numbers; for the deep aponeurosis also the texture across it: the fascicles'
-   orientation in the muscle above against the tissue below, :func:`pair_texture`). Nothing
-   is assumed of the depth, the spacing, or the number of layers.
+   orientation in the muscle above against the tissue below, :func:`pair_texture`); a line
+   on the region's own first or last rows is not an aponeurosis (the tissue on one side of
+   it is not in the image), and the pair is chosen jointly over the two likeliest
+   superficial lines (:func:`pick_pair`). Nothing is assumed of the depth, the spacing, or
+   the number of layers.
 5. **Inner edges** are placed on the full-resolution image: the steepest fall of the band's
    grey profile from its crest toward the tissue beside it, to a fraction of a pixel.
 6. **The scanner's own frames** (``scan_subject``): what is true of our device is used — the
@@ -50,7 +53,11 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.3"  # 1.3 — images of any scanner: the deep aponeurosis chosen with the
+ALGORITHM = "layers 1.4"  # 1.4 — images of any scanner: a line on the region's first or last
+# rows (BORDER_ROWS: the skin or probe face where an export is cropped at it, a black margin's
+# edge) is not taken for an aponeurosis; the pair is chosen jointly over the two likeliest
+# superficial lines where the likeliest has a deep line (pick_pair); the scanner's own frames
+# unchanged. 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
 # tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
 # one end of the fascia, the strongest. 1.2 — the scanner's own
@@ -499,6 +506,9 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
             "sd_below": float(sd_below[i]) / grey,
             "width": float(width[i]) / h,
             "straightness": float(straight[i]),
+            # not a classifier input: working rows between its crest and the region's
+            # nearer end (see :func:`aponeurosis_candidate`)
+            "margin": float(min(c.mid, h - 1 - c.mid)),
         }
 
 
@@ -520,6 +530,19 @@ MIN_PROBABILITY = 0.05  # below this the best candidate is "not found", not a gu
 MIN_STRENGTH = 0.2
 """A line fainter than this fraction of the image's strongest is not an aponeurosis (on the
 dev set the faintest true one is 0.21, 99 % are above 0.28): speckle is not guessed into one."""
+BORDER_ROWS = 3.0
+"""Working rows: a line whose crest lies this close to the region's first or last row is the
+region's own border (the skin or the probe face where an export is cropped at it, or the
+edge of a black margin), not an aponeurosis — the tissue on one side of it is not in the
+image. (On the dev set 167 candidates lie within 3 rows of an end, none on a mask's line;
+the nearest true aponeurosis is 6 rows from the top.)"""
+
+
+def aponeurosis_candidate(f: dict) -> bool:
+    """Whether a candidate line (its ``features``) may be an aponeurosis at all: strong enough
+    (MIN_STRENGTH) and not on the region's border (BORDER_ROWS). The classifiers are trained
+    and applied on these only."""
+    return f["strength"] >= MIN_STRENGTH and f.get("margin", math.inf) >= BORDER_ROWS
 
 
 def sup_features(f: dict) -> list[float]:
@@ -685,33 +708,58 @@ def _complete_trees(model: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
     return out
 
 
+PAIR_SUPERFICIALS = 2
+"""The pair is chosen among this many of the likeliest superficial candidates (see
+:func:`pick_pair`)."""
+
+
 def pick_pair(feats: list[dict], model: dict | None = None, texture=None
               ) -> tuple[int | None, int | None, float, float]:
     """The candidates that are the superficial and the deep aponeurosis (None: not found),
-    and the model's probability for each: the likeliest superficial one, then the likeliest
-    deep one below it. (Choosing the pair jointly, by the product of the probabilities over
-    the two likeliest superficial candidates, was tried: 5-fold +1 %, leave-one-scanner-out
-    −2 %, within the noise; the simpler rule stays.) ``texture``: the image's
-    :class:`Texture`, or a callable giving it (computed only when a deep one is looked for),
-    for the deep classifier's texture numbers."""
+    and the model's probability for each. Only :func:`aponeurosis_candidate` lines are
+    considered. The likeliest superficial candidate and the likeliest deep one below it are
+    taken, unless another of the PAIR_SUPERFICIALS likeliest superficial candidates (at
+    least MIN_PROBABILITY) has a deep line below it whose probability times its own is
+    larger — the pair is then chosen jointly. When the likeliest superficial candidate has
+    no deep line of at least MIN_PROBABILITY, the deep aponeurosis is not found: the joint
+    choice does not turn a "not found" into a guess. (Under layers 1.2 – 1.3 the likeliest
+    superficial candidate was always kept; a joint choice that also replaced it where it
+    had no deep line was 5-fold +1 %, leave-one-scanner-out −2 %; on the held-out scanners
+    it turned "not found" into wrong pairs. The rule kept changes, on the dev set's 5-fold
+    cross-validation, three picks, all from a wrong pair to the right one, and none leave
+    one scanner out.) ``texture``: the image's :class:`Texture`, or a callable giving it
+    (computed only when a deep one is looked for), for the deep classifier's texture
+    numbers."""
     model = model or load_model()
     if not feats:
         return None, None, 0.0, 0.0
-    faint = np.array([f["strength"] < MIN_STRENGTH for f in feats])
-    ps = np.where(faint, 0.0, _ensemble(model["superficial"], [sup_features(f) for f in feats]))
-    i = int(np.argmax(ps))
-    if ps[i] < MIN_PROBABILITY:
-        return None, None, float(ps[i]), 0.0
-    if i == len(feats) - 1:
-        return i, None, float(ps[i]), 0.0
+    excluded = np.array([not aponeurosis_candidate(f) for f in feats])
+    ps = np.where(excluded, 0.0, _ensemble(model["superficial"], [sup_features(f) for f in feats]))
+    order = np.argsort(-ps, kind="stable")
+    i0 = int(order[0])
+    if ps[i0] < MIN_PROBABILITY:
+        return None, None, float(ps[i0]), 0.0
+    sups = [int(i) for i in order[:PAIR_SUPERFICIALS]
+            if ps[i] >= MIN_PROBABILITY and i < len(feats) - 1]
+    if not sups:
+        return i0, None, float(ps[i0]), 0.0
     if callable(texture):
         texture = texture()
-    pd = np.where(faint[i + 1:], 0.0, _ensemble(model["deep"], [
-        deep_features(feats, i, j, texture) for j in range(i + 1, len(feats))]))
-    j = int(np.argmax(pd))
-    if pd[j] < MIN_PROBABILITY:
-        return i, None, float(ps[i]), float(pd[j])
-    return i, i + 1 + j, float(ps[i]), float(pd[j])
+    pairs = [(i, j) for i in sups for j in range(i + 1, len(feats))]
+    pd = np.where(excluded[[j for _, j in pairs]], 0.0, _ensemble(model["deep"], [
+        deep_features(feats, i, j, texture) for i, j in pairs]))
+    best = None  # (product, i, j, pd)
+    first_pd = 0.0
+    for i in sups:
+        k = [n for n, (a, _) in enumerate(pairs) if a == i]
+        n = k[int(np.argmax(pd[k]))]
+        if i == i0:
+            first_pd = float(pd[n])
+        if pd[n] >= MIN_PROBABILITY and (best is None or ps[i] * pd[n] > best[0]):
+            best = (ps[i] * pd[n], i, pairs[n][1], float(pd[n]))
+    if best is None or first_pd < MIN_PROBABILITY:
+        return i0, None, float(ps[i0]), first_pd
+    return best[1], best[2], float(ps[best[1]]), best[3]
 
 
 def _classify(cands: Candidates, model: dict | None) -> list[tuple[str, Candidate, float]]:

@@ -29,7 +29,7 @@ def test_the_bundled_real_images_are_there():
 
 def test_muscle_thickness_on_real_images_matches_the_masks():
     """max(5 px, 3 %) of the mask-derived inner-edge distance, as the issue's target; the
-    whole dev set passes 89 % with the shipped model (in-sample; 82 % 5-fold), these at least
+    whole dev set passes 89 % with the shipped model (in-sample; 84 % 5-fold), these at least
     9 of 11."""
     passed = []
     for path in REAL:
@@ -106,6 +106,40 @@ def test_two_bands_in_speckle_are_found_to_a_few_pixels():
 def test_one_band_only_is_not_found_rather_than_a_guess():
     m = analyse(_speckle_bands(bands=((60, 8),))).muscle
     assert not m.found and m.thickness_px is None and m.reason
+
+
+def test_a_band_on_the_region_s_first_rows_is_not_taken_for_an_aponeurosis():
+    """layers 1.4: an export cropped at the skin has a bright band on its first rows; it is
+    a candidate line (the skin) but not the superficial aponeurosis (BORDER_ROWS)."""
+    img = _speckle_bands(bands=((0, 6), (60, 8), (250, 10)))
+    box = layers.content_box(layers._as_grey(img))
+    cands = layers.candidates(layers._as_grey(img), box)
+    border = [c for c in cands.lines if c.features["margin"] < layers.BORDER_ROWS]
+    assert border and all(not layers.aponeurosis_candidate(c.features) for c in border)
+    m = analyse(img).muscle
+    assert m.found and abs(m.upper_px - 68) <= 3 and abs(m.lower_px - 250) <= 3
+
+
+def test_the_pair_is_chosen_jointly_but_not_found_stays_not_found(monkeypatch):
+    """layers 1.4 (pick_pair): of the two likeliest superficial lines the one whose deep line
+    is the likelier pair is taken; when the likeliest superficial line has no deep line at
+    all, the deep aponeurosis is not found (no other pair is guessed instead)."""
+    feats = [{k: 0.5 for k in layers.FEATURES} | {"margin": 50.0} for _ in range(4)]
+    probs = {}
+
+    def fake(part, X):
+        return np.asarray(probs[part["name"]][: len(X)], float)
+
+    monkeypatch.setattr(layers, "_ensemble", fake)
+    model = {"superficial": {"name": "sup"}, "deep": {"name": "deep"}}
+    # superficial: line 0 likeliest (0.6), line 1 next (0.5); deep under 0 (lines 1–3), then
+    # under 1 (lines 2–3)
+    probs.update(sup=[0.6, 0.5, 0.0, 0.0], deep=[0.1, 0.2, 0.3, 0.9, 0.1])
+    assert layers.pick_pair(feats, model)[:2] == (1, 2)  # 0.5 × 0.9 > 0.6 × 0.3
+    probs.update(deep=[0.1, 0.2, 0.6, 0.7, 0.1])
+    assert layers.pick_pair(feats, model)[:2] == (0, 3)  # 0.6 × 0.6 > 0.5 × 0.7
+    probs.update(deep=[0.01, 0.02, 0.03, 0.9, 0.1])
+    assert layers.pick_pair(feats, model)[:2] == (0, None)
 
 
 @pytest.mark.parametrize("image, says", [
