@@ -50,7 +50,10 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.3"  # 1.3 — images of any scanner: the deep aponeurosis chosen with the
+ALGORITHM = "layers 1.4"  # 1.4 — the scanner's own frames: a band's edge without an end echo
+# where the envelope (the amplitude) falls halfway from the band's level to the tissue's, not
+# where the log-compressed grey does (outward of the edge by the blur of a tilted band).
+# 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
 # tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
 # one end of the fascia, the strongest. 1.2 — the scanner's own
@@ -1061,7 +1064,9 @@ ECHO_RATIO = 2.0
 STEP_GAP_PULSES = 3.0
 """A band's last echo farther than this many pulse σ (the echo's own width) from where its grey
 falls halfway is not its edge: its boundary has no specular echo there (tilted past its
-specular angle, a step of the scattering only), and the edge is the fall itself."""
+specular angle, a step of the scattering only), and the edge is the fall itself — where the
+envelope falls halfway from the band's level to the tissue's (``layers 1.4``; 1.2 – 1.3: where
+the grey did)."""
 FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest to the floor
 
 
@@ -1114,11 +1119,26 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             # no echo at the band's end (a boundary tilted past its specular angle: a step of
             # the scattering only): the edge is where the grey falls through the level
             far = (f - last > step_gap) & fell & (f > 0)
-            a_ = beyond[n, np.maximum(f - 1, 0)]
-            b_ = beyond[n, f]
-            t = np.clip((a_ - level) / np.where(a_ - b_ > 1e-6, a_ - b_, 1.0), 0.0, 1.0)
-            cross = rows[n, k + side * np.maximum(f - 1, 0)] + side * t
-            pos = np.where(far, cross, pos)
+            # … where the envelope (the echo's amplitude, which the pulse blurs) falls
+            # halfway from the band's level (between its last echo and the grey's fall) to the
+            # tissue's beyond (from the fall on): on the log-compressed grey the halfway level
+            # is the amplitudes' geometric mean, reached farther out the more the step is
+            # blurred (a tilted band's, by the beam's width × its slope)
+            band = (j >= last[:, None]) & (j < f[:, None])
+            tis = (j >= f[:, None]) & finite
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                lv_in = np.nanmean(np.where(band, ev, np.nan), axis=1)
+                lv_out = np.nanmean(np.where(tis, ev, np.nan), axis=1)
+            lv = 0.5 * (lv_in + lv_out)
+            under = (j > last[:, None]) & (ev <= lv[:, None]) & (j <= f[:, None])
+            g = np.where(under.any(axis=1), np.argmax(under, axis=1), f)
+            a_ = ev[n, np.maximum(g - 1, 0)]
+            b_ = ev[n, g]
+            t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
+            t = np.where(np.isfinite(t), t, 0.0)
+            cross = rows[n, k + side * np.maximum(g - 1, 0)] + side * t
+            pos = np.where(far & np.isfinite(lv), cross, pos)
         out[cols[fell]] = pos[fell]
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
     # at the crest ECHO_RATIO × the median beyond the band), the longest such run of columns
