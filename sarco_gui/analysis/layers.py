@@ -1120,16 +1120,17 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             # the scattering only): the edge is where the grey falls through the level
             far = (f - last > step_gap) & fell & (f > 0)
             # … where the envelope (the echo's amplitude, which the pulse blurs) falls
-            # halfway from the band's level (between its last echo and the grey's fall) to the
-            # tissue's beyond (from the fall on): on the log-compressed grey the halfway level
-            # is the amplitudes' geometric mean, reached farther out the more the step is
-            # blurred (a tilted band's, by the beam's width × its slope)
+            # halfway from the band's level (the median between its last echo and the grey's
+            # fall: not the echo) to the tissue's beyond (the median from the fall on): on the
+            # log-compressed grey the halfway level is the amplitudes' geometric mean, reached
+            # farther out the more the step is blurred (a tilted band's, by the beam's width ×
+            # its slope)
             band = (j >= last[:, None]) & (j < f[:, None])
             tis = (j >= f[:, None]) & finite
             with np.errstate(invalid="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                lv_in = np.nanmean(np.where(band, ev, np.nan), axis=1)
-                lv_out = np.nanmean(np.where(tis, ev, np.nan), axis=1)
+                lv_in = np.nanmedian(np.where(band, ev, np.nan), axis=1)
+                lv_out = np.nanmedian(np.where(tis, ev, np.nan), axis=1)
             lv = 0.5 * (lv_in + lv_out)
             under = (j > last[:, None]) & (ev <= lv[:, None]) & (j <= f[:, None])
             g = np.where(under.any(axis=1), np.argmax(under, axis=1), f)
@@ -1959,8 +1960,7 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
     return out
 
 
-RF_FOOT_COLUMNS = 8  # a border's direction at its foot: over its last this many columns
-RF_FOOT_MAX_DEG = 45.0  # … within this of the aponeurosis's there
+RF_FOOT_COLUMNS = 6  # the deep line is seen this far either side of a border's foot
 RF_MIN_COLUMNS = 5
 RF_SMOOTH_COLUMNS = 9
 RF_PLATEAU_MM = 0.3
@@ -1980,24 +1980,20 @@ def _rf_site(analysis: Analysis, fascia: Line, deep: Line) -> SiteLine | None:
     borders = [ln for ln in analysis.lines if ln.kind == RF_BORDER]
     if not borders:
         return None
-    ax, lat = analysis.spacing_mm
     for b in borders:
         seen = np.flatnonzero(np.isfinite(b.crest))
         if seen.size < 2:
             return None
         descending = b.crest[seen[-1]] > b.crest[seen[0]]
         foot = int(seen[-1] if descending else seen[0])
-        # the lens flattens onto the aponeurosis it lies on: a border that meets the line
-        # steeply does not end on it (the line there is another: the vasti's aponeurosis
-        # followed on past where the rectus femoris's dips under the lens)
-        near = seen[-RF_FOOT_COLUMNS:] if descending else seen[:RF_FOOT_COLUMNS]
-        around = np.arange(max(foot - 6, 0), min(foot + 7, W))
-        around = around[np.isfinite(deep.top[around])]
-        if near.size < 3 or around.size < 4:
-            return None
-        s_b = np.polyfit(near * lat, b.crest[near] * ax, 1)[0]
-        s_d = np.polyfit(around * lat, deep.top[around] * ax, 1)[0]
-        if abs(math.degrees(math.atan(s_b) - math.atan(s_d))) > RF_FOOT_MAX_DEG:
+        # (layers 1.3 also left it out where the border met the line more steeply than 45°,
+        # to leave out a line followed on past where the aponeurosis dips under the lens —
+        # which its trace now follows — but the border's path, one row down a step and at
+        # most one column sideways, is never flatter than atan(axial / lateral spacing), 37°
+        # on the twin's frames: borders that flatten onto a tilted aponeurosis were taken for
+        # steep ones, 5 of the 6 missed frames of the twin's 61-frame sweep)
+        around = np.arange(max(foot - RF_FOOT_COLUMNS, 0), min(foot + RF_FOOT_COLUMNS + 1, W))
+        if np.isfinite(deep.top[around]).sum() < 4:
             return None
         if descending:
             lo = max(lo, foot + 1)

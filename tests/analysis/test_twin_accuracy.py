@@ -187,3 +187,21 @@ def test_the_fascia_is_followed_where_it_tilts_past_the_frame():
         assert found.sum() >= 0.85 * meets.sum(), (found.sum(), meets.sum())
         err = np.abs(fascia.top - want)[found] * spec.spacing_mm[0]
         assert np.median(err) <= 0.2
+
+
+def test_the_rectus_femoris_is_found_where_its_borders_flatten_onto_a_tilted_aponeurosis():
+    """layers 1.4: where the rectus femoris lies on the deep aponeurosis in the middle of the
+    frame, its borders flatten onto the aponeurosis where it tilts up to the vasti's; the
+    border's path (never flatter than atan(axial / lateral spacing), 37° here) met the tilted
+    line more steeply than 45°, and 1.3 reported no site in these frames."""
+    found = good = 0
+    for truth, spec, sites in _sites("thigh", (-9.0, -3.0)):
+        sl = sites.get("rectus femoris")
+        if sl is None:
+            continue
+        found += 1
+        c = int(round(sl.p1_px[0]))
+        t = truth["rectus femoris bottom"][c] - truth["rectus femoris top"][c]
+        good += abs(_thickness(sl, spec) - t) <= TOL_MM
+    assert found == 2
+    assert good >= 1
