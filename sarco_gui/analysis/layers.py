@@ -51,8 +51,11 @@ __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", 
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
 ALGORITHM = "layers 1.4"  # 1.4 — the scanner's own frames: a band's edge without an end echo
-# where the envelope (the amplitude) falls halfway from the band's level to the tissue's, not
-# where the log-compressed grey does (outward of the edge by the blur of a tilted band).
+# (or whose last echo lies more than 2 pulse σ inside the band's step) where the intensity
+# falls halfway from the band's level to the tissue's, not where the log-compressed grey does
+# (outward of the edge by the blur of a tilted band); the rectus femoris site kept where its
+# border meets the deep line more steeply than 45° (the border's path is never flatter than
+# atan(axial / lateral spacing)).
 # 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
 # tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
@@ -1065,8 +1068,14 @@ STEP_GAP_PULSES = 3.0
 """A band's last echo farther than this many pulse σ (the echo's own width) from where its grey
 falls halfway is not its edge: its boundary has no specular echo there (tilted past its
 specular angle, a step of the scattering only), and the edge is the fall itself — where the
-envelope falls halfway from the band's level to the tissue's (``layers 1.4``; 1.2 – 1.3: where
-the grey did)."""
+intensity (the envelope squared: the scatterers' intensities add, so a blurred step's mean
+intensity is the blurred step of the two levels) falls halfway from the band's level to the
+tissue's (``layers 1.4``; 1.2 – 1.3: where the log grey did, the amplitudes' geometric mean,
+reached outward of the boundary by a blurred step's width)."""
+ECHO_END_PULSES = 2.0
+"""… nor is a last echo from which the intensity's halfway fall lies farther than this many
+pulse σ beyond it (a lone echo's envelope falls to half in 1.2 σ; a tilted band's brightest
+speckle inside it is followed by the band's own level before its step: ``layers 1.4``)."""
 FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest to the floor
 
 
@@ -1117,21 +1126,20 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
         if step_gap is not None:
             # no echo at the band's end (a boundary tilted past its specular angle: a step of
-            # the scattering only): the edge is where the grey falls through the level
+            # the scattering only): the edge is where the step is — where the intensity falls
+            # halfway from the band's level (the median envelope between its last echo and
+            # the grey's fall: not the echo) to the tissue's beyond (the median from the fall
+            # on). On the log-compressed grey the halfway level is the amplitudes' geometric
+            # mean, reached farther out the more the step is blurred (a tilted band's, by the
+            # beam's width × its slope)
             far = (f - last > step_gap) & fell & (f > 0)
-            # … where the envelope (the echo's amplitude, which the pulse blurs) falls
-            # halfway from the band's level (the median between its last echo and the grey's
-            # fall: not the echo) to the tissue's beyond (the median from the fall on): on the
-            # log-compressed grey the halfway level is the amplitudes' geometric mean, reached
-            # farther out the more the step is blurred (a tilted band's, by the beam's width ×
-            # its slope)
             band = (j >= last[:, None]) & (j < f[:, None])
             tis = (j >= f[:, None]) & finite
             with np.errstate(invalid="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 lv_in = np.nanmedian(np.where(band, ev, np.nan), axis=1)
                 lv_out = np.nanmedian(np.where(tis, ev, np.nan), axis=1)
-            lv = 0.5 * (lv_in + lv_out)
+            lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
             under = (j > last[:, None]) & (ev <= lv[:, None]) & (j <= f[:, None])
             g = np.where(under.any(axis=1), np.argmax(under, axis=1), f)
             a_ = ev[n, np.maximum(g - 1, 0)]
@@ -1139,6 +1147,9 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
             t = np.where(np.isfinite(t), t, 0.0)
             cross = rows[n, k + side * np.maximum(g - 1, 0)] + side * t
+            # … also where that is farther than ECHO_END_PULSES beyond the last echo: the
+            # echo is not the band's end (a lone echo's envelope falls to half within 1.2 σ)
+            far |= fell & (side * (cross - pos) > ECHO_END_PULSES * step_gap / STEP_GAP_PULSES)
             pos = np.where(far & np.isfinite(lv), cross, pos)
         out[cols[fell]] = pos[fell]
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
@@ -1160,6 +1171,72 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     for v in (ref, top, bot):
         v[~keep] = np.nan
     return ref, top, bot
+
+
+ALONG_MARGIN = 8  # rows of the straightened strip beyond the band's profiles (the crest's
+# departures from its smoothed course)
+
+
+def _echo_edges_along(img: np.ndarray, S: np.ndarray, E: np.ndarray, crest: np.ndarray, box,
+                      scale: float, reach: int, sig_ax: float, **kw
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_echo_edges`, where the line is steep on the image smoothed along its own course
+    rather than along the rows. Smoothing along the rows (EDGE_LATERAL × more than across them)
+    mixes, on a band tilted by m rows per column, rows m × that width apart: where that is more
+    than the smoothing across the rows (m > 1 / EDGE_LATERAL) the band is widened, its upper
+    edge read shallow and its lower one deep. There each column is shifted (sub-pixel) so that
+    the line's smoothed course lies on one row, smoothed as :func:`edge_image` does, and its
+    edges shifted back; elsewhere (``S``, ``E``: the image and envelope smoothed along the rows)
+    as they were."""
+    import cv2  # noqa: PLC0415
+
+    r0, r1, c0, c1 = box
+    H, W = img.shape
+    flat = _echo_edges(S, E, crest, scale, reach, **kw)
+    if kw.get("below_only"):
+        # the skin: under the probe face, level with the frame's first row; its crest steps
+        # between the face's echo and its own, no course to straighten it along
+        return flat
+    seen = np.flatnonzero(np.isfinite(crest))
+    seen = seen[(seen >= c0) & (seen < c1)]
+    if seen.size < 2:
+        return flat
+    cols = np.arange(c0, c1)
+    # its course: the middle of its edges found along the rows, followed smoothly (its crest
+    # may step between a band's two echoes, or the skin's to the probe face), carried on
+    # beyond its ends
+    mid = np.where(np.isfinite(flat[1]) & np.isfinite(flat[2]), 0.5 * (flat[1] + flat[2]),
+                   crest)
+    smooth = _smooth_along(np.where(np.isin(np.arange(W), seen), mid, np.nan))
+    ok = np.flatnonzero(np.isfinite(smooth))
+    if ok.size < 2:
+        return flat
+    course = np.interp(cols, ok, smooth[ok])
+    steep = np.zeros(W, bool)
+    steep[c0:c1] = np.abs(np.gradient(course)) * EDGE_LATERAL > 1.0
+    steep &= np.isfinite(crest)
+    if not steep.any():
+        return flat
+    search = max(2, int(round(2.0 / scale)) + 1)  # as _band_profiles
+    half = reach + search + ALONG_MARGIN
+    base = course - half  # strip row i of column c is image row base[c] + i
+    src = base[None, :] + np.arange(2 * half + 1, dtype=float)[:, None]
+    mx = np.broadcast_to(np.arange(c1 - c0, dtype=np.float32)[None, :], src.shape)
+    sub = np.ascontiguousarray(img[r0:r1, c0:c1], np.float32)
+    G = cv2.remap(sub, np.ascontiguousarray(mx), np.ascontiguousarray(src - r0, np.float32),
+                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    off = (src < r0 - 0.5) | (src > r1 - 0.5)
+    Ss = _blur(G, sig_ax, EDGE_LATERAL * sig_ax)
+    Es = _blur(np.exp(G * LOG_PER_GREY), sig_ax, EDGE_LATERAL * sig_ax)
+    Ss[off], Es[off] = np.nan, np.nan
+    S2 = np.full((2 * half + 1, W), np.nan, np.float32)
+    E2 = np.full_like(S2, np.nan)
+    S2[:, c0:c1], E2[:, c0:c1] = Ss, Es
+    shift = np.full(W, np.nan)
+    shift[c0:c1] = base
+    c2 = np.clip(crest - shift, half - ALONG_MARGIN, half + ALONG_MARGIN)
+    along = _echo_edges(S2, E2, c2, scale, reach, **kw)
+    return tuple(np.where(steep, a + shift, f) for a, f in zip(along, flat, strict=True))
 
 
 def _step_pull(env: np.ndarray, n: np.ndarray, k: np.ndarray, sigma: float | None
@@ -1495,10 +1572,14 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             # edges are its outermost echoes, each followed smoothly along the line
             if pulse is None:
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
-            crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=not phantom,
-                                          pulse_sigma=pulse, below_only=kind == "skin",
-                                          step_gap=None if phantom else
-                                          STEP_GAP_PULSES * pulse)
+            if phantom:  # (a block's surfaces: fitted by polynomials below)
+                crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=False,
+                                              pulse_sigma=pulse, below_only=kind == "skin")
+            else:
+                crest, top, bot = _echo_edges_along(img, S, E, rows, box, scale, reach, sig_ax,
+                                                    pulse_sigma=pulse,
+                                                    below_only=kind == "skin",
+                                                    step_gap=STEP_GAP_PULSES * pulse)
             if kind == "deep aponeurosis" and not phantom and np.isfinite(crest).any():
                 # where it bends (round a muscle's edge) it leaves the course it was
                 # followed along: traced on from where its echo stands out (for the
@@ -1507,9 +1588,9 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                 followed_top = _smooth_along(top)
                 traced = _trace_echo(S, E, crest, box, reach, _multiples(lines, img.shape))
                 traced = np.where(np.isfinite(traced), traced, crest)  # else as it was found
-                crest, top, bot = _echo_edges(S, E, traced, scale, reach, trim=True,
-                                              pulse_sigma=pulse,
-                                              step_gap=STEP_GAP_PULSES * pulse)
+                crest, top, bot = _echo_edges_along(img, S, E, traced, box, scale, reach,
+                                                    sig_ax, trim=True, pulse_sigma=pulse,
+                                                    step_gap=STEP_GAP_PULSES * pulse)
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
             elif kind in ("superficial aponeurosis", "deep aponeurosis"):

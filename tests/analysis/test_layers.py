@@ -222,19 +222,21 @@ def test_the_texture_across_a_line_tells_an_aponeurosis_from_a_septum():
     assert len(layers.deep_features([{k: 0.5 for k in layers.FEATURES}] * 2, 0, 1, t)) == n
 
 
-def test_a_band_without_an_end_echo_ends_where_its_amplitude_falls_halfway():
+def test_a_band_without_an_end_echo_ends_where_its_intensity_falls_halfway():
     """layers 1.4, the scanner's frames: a bright scattering band (amplitude 8 over the
     tissue's 1) from an interface echo at row 40 to a boundary at row 69.5 with no echo of its
     own (tilted past its specular angle), blurred by a σ of 4 rows (the beam's width × the
-    band's slope). Its lower edge is where the amplitude falls halfway from the band's level to
-    the tissue's — the boundary — not where the log-compressed grey does (1.3: a row outward,
-    toward the darker tissue)."""
+    band's slope). Its lower edge is where the intensity falls halfway from the band's level to
+    the tissue's — the boundary — not where the log-compressed grey does (1.3: outward, toward
+    the darker tissue)."""
     from scipy.ndimage import gaussian_filter1d
 
     H, W = 140, 40
     r = np.arange(H, dtype=float)[:, None]
-    amp = np.where((r > 40) & (r < 69.5), 8.0, 1.0) + 40.0 * np.exp(-0.5 * ((r - 40) / 1.0) ** 2)
-    amp = gaussian_filter1d(np.repeat(amp, W, axis=1), 4.0, axis=0)
+    # the scatterers' intensities add: the mean intensity is the blurred step's
+    power = np.where((r > 40) & (r < 69.5), 64.0, 1.0) + \
+        1600.0 * np.exp(-((r - 40) / 1.0) ** 2)
+    amp = np.sqrt(gaussian_filter1d(np.repeat(power, W, axis=1), 4.0, axis=0))
     grey = np.log(amp) / layers.LOG_PER_GREY
     grey = grey - grey.min() + 20.0
     env = np.exp(grey * layers.LOG_PER_GREY)
