@@ -1132,25 +1132,28 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             # on). On the log-compressed grey the halfway level is the amplitudes' geometric
             # mean, reached farther out the more the step is blurred (a tilted band's, by the
             # beam's width × its slope)
-            far = (f - last > step_gap) & fell & (f > 0)
-            band = (j >= last[:, None]) & (j < f[:, None])
-            tis = (j >= f[:, None]) & finite
-            with np.errstate(invalid="ignore"), warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                lv_in = np.nanmedian(np.where(band, ev, np.nan), axis=1)
-                lv_out = np.nanmedian(np.where(tis, ev, np.nan), axis=1)
-            lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
-            under = (j > last[:, None]) & (ev <= lv[:, None]) & (j <= f[:, None])
-            g = np.where(under.any(axis=1), np.argmax(under, axis=1), f)
-            a_ = ev[n, np.maximum(g - 1, 0)]
-            b_ = ev[n, g]
-            t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
-            t = np.where(np.isfinite(t), t, 0.0)
-            cross = rows[n, k + side * np.maximum(g - 1, 0)] + side * t
+            sigma = step_gap / STEP_GAP_PULSES
             # … also where that is farther than ECHO_END_PULSES beyond the last echo: the
-            # echo is not the band's end (a lone echo's envelope falls to half within 1.2 σ)
-            far |= fell & (side * (cross - pos) > ECHO_END_PULSES * step_gap / STEP_GAP_PULSES)
-            pos = np.where(far & np.isfinite(lv), cross, pos)
+            # echo is not the band's end (a lone echo's envelope falls to half within 1.2 σ).
+            # (Only a band whose grey falls far enough beyond its last echo can be either.)
+            m = np.flatnonzero(fell & (f > 0) & (f - last >= ECHO_END_PULSES * sigma - 1))
+            if m.size:
+                lm, fm, jm, em = last[m], f[m], j, ev[m]
+                band = (jm >= lm[:, None]) & (jm < fm[:, None])
+                tis = (jm >= fm[:, None]) & finite[m]
+                lv_in, lv_out = _row_median(em, band), _row_median(em, tis)
+                lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
+                under = (jm > lm[:, None]) & (em <= lv[:, None]) & (jm <= fm[:, None])
+                g = np.where(under.any(axis=1), np.argmax(under, axis=1), fm)
+                nm = np.arange(m.size)
+                a_ = em[nm, np.maximum(g - 1, 0)]
+                b_ = em[nm, g]
+                t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
+                t = np.where(np.isfinite(t), t, 0.0)
+                cross = rows[m, k[m] + side * np.maximum(g - 1, 0)] + side * t
+                use = ((fm - lm > step_gap) | (side * (cross - pos[m]) > ECHO_END_PULSES *
+                                              sigma)) & np.isfinite(lv)
+                pos[m[use]] = cross[use]
         out[cols[fell]] = pos[fell]
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
     # at the crest ECHO_RATIO × the median beyond the band), the longest such run of columns
@@ -1202,16 +1205,15 @@ def _echo_edges_along(img: np.ndarray, S: np.ndarray, E: np.ndarray, crest: np.n
     if seen.size < 2:
         return flat
     cols = np.arange(c0, c1)
-    # its course: the middle of its edges found along the rows, followed smoothly (its crest
-    # may step between a band's two echoes, or the skin's to the probe face), carried on
-    # beyond its ends
+    # its course: the middle of its edges found along the rows (its crest may step between a
+    # band's two echoes), carried on beyond its ends, its steps cut by a running median and
+    # smoothed as the image is along the rows
     mid = np.where(np.isfinite(flat[1]) & np.isfinite(flat[2]), 0.5 * (flat[1] + flat[2]),
-                   crest)
-    smooth = _smooth_along(np.where(np.isin(np.arange(W), seen), mid, np.nan))
-    ok = np.flatnonzero(np.isfinite(smooth))
-    if ok.size < 2:
-        return flat
-    course = np.interp(cols, ok, smooth[ok])
+                   crest)[seen]
+    width = EDGE_LATERAL * sig_ax
+    course = ndi.median_filter(np.interp(cols, seen, mid), 2 * int(round(width)) + 1,
+                               mode="nearest")
+    course = ndi.gaussian_filter1d(course, width, mode="nearest")
     steep = np.zeros(W, bool)
     steep[c0:c1] = np.abs(np.gradient(course)) * EDGE_LATERAL > 1.0
     steep &= np.isfinite(crest)
@@ -1234,10 +1236,24 @@ def _echo_edges_along(img: np.ndarray, S: np.ndarray, E: np.ndarray, crest: np.n
     S2[:, c0:c1], E2[:, c0:c1] = Ss, Es
     shift = np.full(W, np.nan)
     shift[c0:c1] = base
-    c2 = np.clip(crest - shift, half - ALONG_MARGIN, half + ALONG_MARGIN)
-    along = _echo_edges(S2, E2, c2, scale, reach, **kw)
+    # on the steep columns only, where the line is seen (as found along the rows)
+    steep &= np.isfinite(flat[0])
+    c2 = np.where(steep, np.clip(crest - shift, half - ALONG_MARGIN, half + ALONG_MARGIN),
+                  np.nan)
+    along = _echo_edges(S2, E2, c2, scale, reach, **{**kw, "trim": False})
     return tuple(np.where(steep, a + shift, f) for a, f in zip(along, flat, strict=True))
 
+
+def _row_median(a: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """np.nanmedian of each row of ``a`` over its finite entries where ``where`` (NaN where
+    none), by one sort (np.nanmedian's masked arrays cost a millisecond a call)."""
+    v = np.sort(np.where(where & np.isfinite(a), a, np.inf), axis=1)
+    n = np.isfinite(v).sum(axis=1)
+    r = np.arange(v.shape[0])
+    lo, hi = np.maximum(n - 1, 0) // 2, np.minimum(n // 2, v.shape[1] - 1)
+    with np.errstate(invalid="ignore"):
+        med = 0.5 * (v[r, lo] + v[r, hi])
+    return np.where(n > 0, med, np.nan)
 
 def _step_pull(env: np.ndarray, n: np.ndarray, k: np.ndarray, sigma: float | None
                ) -> np.ndarray:
@@ -1575,6 +1591,9 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             if phantom:  # (a block's surfaces: fitted by polynomials below)
                 crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=False,
                                               pulse_sigma=pulse, below_only=kind == "skin")
+            elif kind == "deep aponeurosis":  # (traced on below, its edges read again)
+                crest, top, bot = _echo_edges(S, E, rows, scale, reach, pulse_sigma=pulse,
+                                              step_gap=STEP_GAP_PULSES * pulse)
             else:
                 crest, top, bot = _echo_edges_along(img, S, E, rows, box, scale, reach, sig_ax,
                                                     pulse_sigma=pulse,
