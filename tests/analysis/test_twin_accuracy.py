@@ -205,3 +205,21 @@ def test_the_rectus_femoris_is_found_where_its_borders_flatten_onto_a_tilted_apo
         good += abs(_thickness(sl, spec) - t) <= TOL_MM
     assert found == 2
     assert good >= 1
+
+
+def test_vastus_intermedius_where_the_aponeurosis_descends_steeply_over_it():
+    """layers 1.4: at the sweep's ends the VI is measured where the deep aponeurosis descends
+    steeply (up to a row per column) toward the frame's side. Its edges smoothed along the
+    rows mixed columns where it lies at other depths (the band widened, its lower edge deep);
+    read along its own course, and its step edges halfway in intensity, the VI is within
+    tolerance (1.3: 0.18 – 0.62 mm thin on every one of these frames)."""
+    good = 0
+    where = (-39.0, -36.0, -33.0, -27.0, -24.0, 9.0, 12.0, 15.0)
+    for truth, spec, found in _sites("thigh", where):
+        sl = found.get("vastus intermedius")
+        assert sl is not None
+        c = int(round(sl.p1_px[0]))
+        t = truth["vastus intermedius bottom"][c] - truth["vastus intermedius top"][c]
+        assert abs(_thickness(sl, spec) - t) <= 0.2
+        good += abs(_thickness(sl, spec) - t) <= TOL_MM
+    assert good >= 6, f"{good} of {len(where)}"
