@@ -1102,7 +1102,8 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     for side, out in ((+1, bot), (-1, top)):
         idx = k[:, None] + side * np.arange(0, reach + 1)[None, :]
         inside = (idx >= 0) & (idx < prof.shape[1])
-        beyond = np.where(inside, prof[n[:, None], np.clip(idx, 0, prof.shape[1] - 1)], np.nan)
+        ci = (n[:, None], np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
+        beyond = np.where(inside, prof[ci], np.nan)
         finite = np.isfinite(beyond)
         floor = np.min(np.where(finite, beyond, np.inf), axis=1)
         level = floor + FALL_LEVEL * (peak - floor)
@@ -1111,11 +1112,11 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         f = np.argmax(below, axis=1)  # the first step at or below the level
         # the last local maximum before the fall (index 0, the crest, is one)
         j = np.arange(reach + 1)[None, :]
-        ev = np.where(inside, env[n[:, None], np.clip(idx, 0, prof.shape[1] - 1)], np.nan)
-        prev = np.concatenate([np.full((len(n), 1), -np.inf), ev[:, :-1]], axis=1)
-        nxt = np.concatenate([ev[:, 1:], np.full((len(n), 1), -np.inf)], axis=1)
-        is_max = finite & (ev >= np.where(np.isfinite(prev), prev, -np.inf)) & \
-            (ev >= np.where(np.isfinite(nxt), nxt, -np.inf)) & (j < f[:, None])
+        ev = np.where(inside, env[ci], np.nan)
+        evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
+        is_max = finite & (j < f[:, None])
+        is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
+        is_max[:, :-1] &= ev[:, :-1] >= evm[:, 1:]
         is_max[:, 0] = True
         last = reach - np.argmax(is_max[:, ::-1], axis=1)
         kk = k + side * last
