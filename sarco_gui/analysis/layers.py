@@ -51,11 +51,11 @@ __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", 
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
 ALGORITHM = "layers 1.4"  # 1.4 — the scanner's own frames: a band's edge without an end echo
-# (or whose last echo lies more than 2 pulse σ inside the band's step) where the intensity
-# falls halfway from the band's level to the tissue's, not where the log-compressed grey does
-# (outward of the edge by the blur of a tilted band); the rectus femoris site kept where its
-# border meets the deep line more steeply than 45° (the border's path is never flatter than
-# atan(axial / lateral spacing)).
+# where the intensity falls halfway from the band's level to the tissue's, not where the
+# log-compressed grey does (outward of a blurred step); a steep line's edges read on the image
+# smoothed along its own course, not along the rows (which widened a tilted band); the rectus
+# femoris site kept where its border meets the deep line more steeply than 45° (the border's
+# path is never flatter than atan(axial / lateral spacing)).
 # 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
 # tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
@@ -1072,10 +1072,6 @@ intensity (the envelope squared: the scatterers' intensities add, so a blurred s
 intensity is the blurred step of the two levels) falls halfway from the band's level to the
 tissue's (``layers 1.4``; 1.2 – 1.3: where the log grey did, the amplitudes' geometric mean,
 reached outward of the boundary by a blurred step's width)."""
-ECHO_END_PULSES = 2.0
-"""… nor is a last echo from which the intensity's halfway fall lies farther than this many
-pulse σ beyond it (a lone echo's envelope falls to half in 1.2 σ; a tilted band's brightest
-speckle inside it is followed by the band's own level before its step: ``layers 1.4``)."""
 FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest to the floor
 
 
@@ -1133,11 +1129,7 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             # on). On the log-compressed grey the halfway level is the amplitudes' geometric
             # mean, reached farther out the more the step is blurred (a tilted band's, by the
             # beam's width × its slope)
-            sigma = step_gap / STEP_GAP_PULSES
-            # … also where that is farther than ECHO_END_PULSES beyond the last echo: the
-            # echo is not the band's end (a lone echo's envelope falls to half within 1.2 σ).
-            # (Only a band whose grey falls far enough beyond its last echo can be either.)
-            m = np.flatnonzero(fell & (f > 0) & (f - last >= ECHO_END_PULSES * sigma - 1))
+            m = np.flatnonzero(fell & (f > 0) & (f - last > step_gap))
             if m.size:
                 lm, fm, jm, em = last[m], f[m], j, ev[m]
                 band = (jm >= lm[:, None]) & (jm < fm[:, None])
@@ -1152,8 +1144,7 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
                 t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
                 t = np.where(np.isfinite(t), t, 0.0)
                 cross = rows[m, k[m] + side * np.maximum(g - 1, 0)] + side * t
-                use = ((fm - lm > step_gap) | (side * (cross - pos[m]) > ECHO_END_PULSES *
-                                              sigma)) & np.isfinite(lv)
+                use = np.isfinite(lv)
                 pos[m[use]] = cross[use]
         out[cols[fell]] = pos[fell]
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
