@@ -55,7 +55,8 @@ ALGORITHM = "layers 1.4"  # 1.4 — the scanner's own frames: a band's edge with
 # log-compressed grey does (outward of a blurred step); a steep line's edges read on the image
 # smoothed along its own course, not along the rows (which widened a tilted band); the rectus
 # femoris site kept where its border meets the deep line more steeply than 45° (the border's
-# path is never flatter than atan(axial / lateral spacing)).
+# path is never flatter than atan(axial / lateral spacing)); a phantom block's surfaces are
+# interfaces, both edges at their echo's crest (not a band's outer echoes).
 # 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
 # tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
@@ -1583,6 +1584,12 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             if phantom:  # (a block's surfaces: fitted by polynomials below)
                 crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=False,
                                               pulse_sigma=pulse, below_only=kind == "skin")
+                if kind in ("superficial aponeurosis", "deep aponeurosis"):
+                    # a block's surface is an interface (gel against the block): both its edges
+                    # are its echo's crest, not a band's outer echoes — where its echo fades the
+                    # band ran on into the block's own bright scatter (its inner edge 1 – 2 mm
+                    # inside the block at the frame's far side)
+                    top, bot = crest.copy(), crest.copy()
             elif kind == "deep aponeurosis":  # (traced on below, its edges read again)
                 crest, top, bot = _echo_edges(S, E, rows, scale, reach, pulse_sigma=pulse,
                                               step_gap=STEP_GAP_PULSES * pulse)

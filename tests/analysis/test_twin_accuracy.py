@@ -223,3 +223,19 @@ def test_vastus_intermedius_where_the_aponeurosis_descends_steeply_over_it():
         assert abs(_thickness(sl, spec) - t) <= 0.2
         good += abs(_thickness(sl, spec) - t) <= TOL_MM
     assert good >= 6, f"{good} of {len(where)}"
+
+
+def test_bean_curd_surfaces_are_interfaces_where_their_echo_fades():
+    """layers 1.4: a block's surface is an interface (the gel against the block), its edges
+    both its echo's crest. Read as a band's outer echoes, where the surface's echo fades (the
+    frame's far side, the block a short stretch beside the corner at the sweep's ends) the upper
+    surface's lower edge ran on into the block's own bright scatter (1.3: the 3 mm site 0.43
+    and 1.15 mm thin at s = −35 and 36.5 mm, the 5 mm site 0.65 and 2.6 mm thin at 35.3 and
+    36.5 mm)."""
+    where = (-35.0, -33.0, 35.3, 36.5)
+    for truth, spec, found in _sites("bean-curd", where):
+        for site, tol in (("bean curd 3 mm", TOL_MM), ("bean curd 5 mm", 0.3)):
+            sl = found[site]
+            c = int(round(sl.p1_px[0]))
+            t = truth["bean curd bottom"][c] - truth["bean curd top"][c]
+            assert abs(_thickness(sl, spec) - t) <= tol, site
