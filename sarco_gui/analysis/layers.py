@@ -56,8 +56,14 @@ __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", 
 ALGORITHM = "layers 1.4"  # 1.4 — images of any scanner: a line on the region's first or last
 # rows (BORDER_ROWS: the skin or probe face where an export is cropped at it, a black margin's
 # edge) is not taken for an aponeurosis; the pair is chosen jointly over the two likeliest
-# superficial lines where the likeliest has a deep line (pick_pair); the scanner's own frames
-# unchanged. 1.3 — images of any scanner: the deep aponeurosis chosen with the
+# superficial lines where the likeliest has a deep line (pick_pair). The scanner's own frames:
+# a band's edge without an end echo where the intensity falls halfway from the band's level to
+# the tissue's, not where the log-compressed grey does (outward of a blurred step); a steep
+# line's edges read on the image smoothed along its own course, not along the rows (which
+# widened a tilted band); the rectus femoris site kept where its border meets the deep line
+# more steeply than 45° (the border's path is never flatter than atan(axial / lateral
+# spacing)); a phantom block's surfaces are interfaces, both edges at their echo's crest (not
+# a band's outer echoes). 1.3 — images of any scanner: the deep aponeurosis chosen with the
 # texture's change across it (the fascicles' orientation in the muscle above against the
 # tissue below, :func:`pair_texture`); the scanner's own frames: of a fan of lines through
 # one end of the fascia, the strongest. 1.2 — the scanner's own
@@ -1109,7 +1115,11 @@ ECHO_RATIO = 2.0
 STEP_GAP_PULSES = 3.0
 """A band's last echo farther than this many pulse σ (the echo's own width) from where its grey
 falls halfway is not its edge: its boundary has no specular echo there (tilted past its
-specular angle, a step of the scattering only), and the edge is the fall itself."""
+specular angle, a step of the scattering only), and the edge is the fall itself — where the
+intensity (the envelope squared: the scatterers' intensities add, so a blurred step's mean
+intensity is the blurred step of the two levels) falls halfway from the band's level to the
+tissue's (``layers 1.4``; 1.2 – 1.3: where the log grey did, the amplitudes' geometric mean,
+reached outward of the boundary by a blurred step's width)."""
 FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest to the floor
 
 
@@ -1136,7 +1146,8 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     for side, out in ((+1, bot), (-1, top)):
         idx = k[:, None] + side * np.arange(0, reach + 1)[None, :]
         inside = (idx >= 0) & (idx < prof.shape[1])
-        beyond = np.where(inside, prof[n[:, None], np.clip(idx, 0, prof.shape[1] - 1)], np.nan)
+        ci = (n[:, None], np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
+        beyond = np.where(inside, prof[ci], np.nan)
         finite = np.isfinite(beyond)
         floor = np.min(np.where(finite, beyond, np.inf), axis=1)
         level = floor + FALL_LEVEL * (peak - floor)
@@ -1145,11 +1156,11 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         f = np.argmax(below, axis=1)  # the first step at or below the level
         # the last local maximum before the fall (index 0, the crest, is one)
         j = np.arange(reach + 1)[None, :]
-        ev = np.where(inside, env[n[:, None], np.clip(idx, 0, prof.shape[1] - 1)], np.nan)
-        prev = np.concatenate([np.full((len(n), 1), -np.inf), ev[:, :-1]], axis=1)
-        nxt = np.concatenate([ev[:, 1:], np.full((len(n), 1), -np.inf)], axis=1)
-        is_max = finite & (ev >= np.where(np.isfinite(prev), prev, -np.inf)) & \
-            (ev >= np.where(np.isfinite(nxt), nxt, -np.inf)) & (j < f[:, None])
+        ev = np.where(inside, env[ci], np.nan)
+        evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
+        is_max = finite & (j < f[:, None])
+        is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
+        is_max[:, :-1] &= ev[:, :-1] >= evm[:, 1:]
         is_max[:, 0] = True
         last = reach - np.argmax(is_max[:, ::-1], axis=1)
         kk = k + side * last
@@ -1160,13 +1171,29 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
         if step_gap is not None:
             # no echo at the band's end (a boundary tilted past its specular angle: a step of
-            # the scattering only): the edge is where the grey falls through the level
-            far = (f - last > step_gap) & fell & (f > 0)
-            a_ = beyond[n, np.maximum(f - 1, 0)]
-            b_ = beyond[n, f]
-            t = np.clip((a_ - level) / np.where(a_ - b_ > 1e-6, a_ - b_, 1.0), 0.0, 1.0)
-            cross = rows[n, k + side * np.maximum(f - 1, 0)] + side * t
-            pos = np.where(far, cross, pos)
+            # the scattering only): the edge is where the step is — where the intensity falls
+            # halfway from the band's level (the median envelope between its last echo and
+            # the grey's fall: not the echo) to the tissue's beyond (the median from the fall
+            # on). On the log-compressed grey the halfway level is the amplitudes' geometric
+            # mean, reached farther out the more the step is blurred (a tilted band's, by the
+            # beam's width × its slope)
+            m = np.flatnonzero(fell & (f > 0) & (f - last > step_gap))
+            if m.size:
+                lm, fm, jm, em = last[m], f[m], j, ev[m]
+                band = (jm >= lm[:, None]) & (jm < fm[:, None])
+                tis = (jm >= fm[:, None]) & finite[m]
+                lv_in, lv_out = _row_median(em, band), _row_median(em, tis)
+                lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
+                under = (jm > lm[:, None]) & (em <= lv[:, None]) & (jm <= fm[:, None])
+                g = np.where(under.any(axis=1), np.argmax(under, axis=1), fm)
+                nm = np.arange(m.size)
+                a_ = em[nm, np.maximum(g - 1, 0)]
+                b_ = em[nm, g]
+                t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
+                t = np.where(np.isfinite(t), t, 0.0)
+                cross = rows[m, k[m] + side * np.maximum(g - 1, 0)] + side * t
+                use = np.isfinite(lv)
+                pos[m[use]] = cross[use]
         out[cols[fell]] = pos[fell]
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
     # at the crest ECHO_RATIO × the median beyond the band), the longest such run of columns
@@ -1188,6 +1215,85 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         v[~keep] = np.nan
     return ref, top, bot
 
+
+ALONG_MARGIN = 8  # rows of the straightened strip beyond the band's profiles (the crest's
+# departures from its smoothed course)
+
+
+def _echo_edges_along(img: np.ndarray, S: np.ndarray, E: np.ndarray, crest: np.ndarray, box,
+                      scale: float, reach: int, sig_ax: float, **kw
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_echo_edges`, where the line is steep on the image smoothed along its own course
+    rather than along the rows. Smoothing along the rows (EDGE_LATERAL × more than across them)
+    mixes, on a band tilted by m rows per column, rows m × that width apart: where that is more
+    than the smoothing across the rows (m > 1 / EDGE_LATERAL) the band is widened, its upper
+    edge read shallow and its lower one deep. There each column is shifted (sub-pixel) so that
+    the line's smoothed course lies on one row, smoothed as :func:`edge_image` does, and its
+    edges shifted back; elsewhere (``S``, ``E``: the image and envelope smoothed along the rows)
+    as they were."""
+    import cv2  # noqa: PLC0415
+
+    r0, r1, c0, c1 = box
+    H, W = img.shape
+    flat = _echo_edges(S, E, crest, scale, reach, **kw)
+    if kw.get("below_only"):
+        # the skin: under the probe face, level with the frame's first row; its crest steps
+        # between the face's echo and its own, no course to straighten it along
+        return flat
+    seen = np.flatnonzero(np.isfinite(crest))
+    seen = seen[(seen >= c0) & (seen < c1)]
+    if seen.size < 2:
+        return flat
+    cols = np.arange(c0, c1)
+    # its course: the middle of its edges found along the rows (its crest may step between a
+    # band's two echoes), carried on beyond its ends, its steps cut by a running median and
+    # smoothed as the image is along the rows
+    mid = np.where(np.isfinite(flat[1]) & np.isfinite(flat[2]), 0.5 * (flat[1] + flat[2]),
+                   crest)[seen]
+    width = EDGE_LATERAL * sig_ax
+    course = ndi.median_filter(np.interp(cols, seen, mid), 2 * int(round(width)) + 1,
+                               mode="nearest")
+    course = ndi.gaussian_filter1d(course, width, mode="nearest")
+    steep = np.zeros(W, bool)
+    steep[c0:c1] = np.abs(np.gradient(course)) * EDGE_LATERAL > 1.0
+    steep &= np.isfinite(crest)
+    if not steep.any():
+        return flat
+    search = max(2, int(round(2.0 / scale)) + 1)  # as _band_profiles
+    half = reach + search + ALONG_MARGIN
+    base = course - half  # strip row i of column c is image row base[c] + i
+    src = base[None, :] + np.arange(2 * half + 1, dtype=float)[:, None]
+    mx = np.broadcast_to(np.arange(c1 - c0, dtype=np.float32)[None, :], src.shape)
+    sub = np.ascontiguousarray(img[r0:r1, c0:c1], np.float32)
+    G = cv2.remap(sub, np.ascontiguousarray(mx), np.ascontiguousarray(src - r0, np.float32),
+                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    off = (src < r0 - 0.5) | (src > r1 - 0.5)
+    Ss = _blur(G, sig_ax, EDGE_LATERAL * sig_ax)
+    Es = _blur(np.exp(G * LOG_PER_GREY), sig_ax, EDGE_LATERAL * sig_ax)
+    Ss[off], Es[off] = np.nan, np.nan
+    S2 = np.full((2 * half + 1, W), np.nan, np.float32)
+    E2 = np.full_like(S2, np.nan)
+    S2[:, c0:c1], E2[:, c0:c1] = Ss, Es
+    shift = np.full(W, np.nan)
+    shift[c0:c1] = base
+    # on the steep columns only, where the line is seen (as found along the rows)
+    steep &= np.isfinite(flat[0])
+    c2 = np.where(steep, np.clip(crest - shift, half - ALONG_MARGIN, half + ALONG_MARGIN),
+                  np.nan)
+    along = _echo_edges(S2, E2, c2, scale, reach, **{**kw, "trim": False})
+    return tuple(np.where(steep, a + shift, f) for a, f in zip(along, flat, strict=True))
+
+
+def _row_median(a: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """np.nanmedian of each row of ``a`` over its finite entries where ``where`` (NaN where
+    none), by one sort (np.nanmedian's masked arrays cost a millisecond a call)."""
+    v = np.sort(np.where(where & np.isfinite(a), a, np.inf), axis=1)
+    n = np.isfinite(v).sum(axis=1)
+    r = np.arange(v.shape[0])
+    lo, hi = np.maximum(n - 1, 0) // 2, np.minimum(n // 2, v.shape[1] - 1)
+    with np.errstate(invalid="ignore"):
+        med = 0.5 * (v[r, lo] + v[r, hi])
+    return np.where(n > 0, med, np.nan)
 
 def _step_pull(env: np.ndarray, n: np.ndarray, k: np.ndarray, sigma: float | None
                ) -> np.ndarray:
@@ -1522,10 +1628,23 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
             # edges are its outermost echoes, each followed smoothly along the line
             if pulse is None:
                 pulse = math.hypot(speckle_grain_px(img[r0:r1, c0:c1]) / 2.355, sig_ax)
-            crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=not phantom,
-                                          pulse_sigma=pulse, below_only=kind == "skin",
-                                          step_gap=None if phantom else
-                                          STEP_GAP_PULSES * pulse)
+            if phantom:  # (a block's surfaces: fitted by polynomials below)
+                crest, top, bot = _echo_edges(S, E, rows, scale, reach, trim=False,
+                                              pulse_sigma=pulse, below_only=kind == "skin")
+                if kind in ("superficial aponeurosis", "deep aponeurosis"):
+                    # a block's surface is an interface (gel against the block): both its edges
+                    # are its echo's crest, not a band's outer echoes — where its echo fades the
+                    # band ran on into the block's own bright scatter (its inner edge 1 – 2 mm
+                    # inside the block at the frame's far side)
+                    top, bot = crest.copy(), crest.copy()
+            elif kind == "deep aponeurosis":  # (traced on below, its edges read again)
+                crest, top, bot = _echo_edges(S, E, rows, scale, reach, pulse_sigma=pulse,
+                                              step_gap=STEP_GAP_PULSES * pulse)
+            else:
+                crest, top, bot = _echo_edges_along(img, S, E, rows, box, scale, reach, sig_ax,
+                                                    pulse_sigma=pulse,
+                                                    below_only=kind == "skin",
+                                                    step_gap=STEP_GAP_PULSES * pulse)
             if kind == "deep aponeurosis" and not phantom and np.isfinite(crest).any():
                 # where it bends (round a muscle's edge) it leaves the course it was
                 # followed along: traced on from where its echo stands out (for the
@@ -1534,9 +1653,9 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                 followed_top = _smooth_along(top)
                 traced = _trace_echo(S, E, crest, box, reach, _multiples(lines, img.shape))
                 traced = np.where(np.isfinite(traced), traced, crest)  # else as it was found
-                crest, top, bot = _echo_edges(S, E, traced, scale, reach, trim=True,
-                                              pulse_sigma=pulse,
-                                              step_gap=STEP_GAP_PULSES * pulse)
+                crest, top, bot = _echo_edges_along(img, S, E, traced, box, scale, reach,
+                                                    sig_ax, trim=True, pulse_sigma=pulse,
+                                                    step_gap=STEP_GAP_PULSES * pulse)
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
             elif kind in ("superficial aponeurosis", "deep aponeurosis"):
@@ -1987,8 +2106,7 @@ def site_lines(analysis: Analysis, phantom: str | None = None) -> list[SiteLine]
     return out
 
 
-RF_FOOT_COLUMNS = 8  # a border's direction at its foot: over its last this many columns
-RF_FOOT_MAX_DEG = 45.0  # … within this of the aponeurosis's there
+RF_FOOT_COLUMNS = 6  # the deep line is seen this far either side of a border's foot
 RF_MIN_COLUMNS = 5
 RF_SMOOTH_COLUMNS = 9
 RF_PLATEAU_MM = 0.3
@@ -2008,24 +2126,20 @@ def _rf_site(analysis: Analysis, fascia: Line, deep: Line) -> SiteLine | None:
     borders = [ln for ln in analysis.lines if ln.kind == RF_BORDER]
     if not borders:
         return None
-    ax, lat = analysis.spacing_mm
     for b in borders:
         seen = np.flatnonzero(np.isfinite(b.crest))
         if seen.size < 2:
             return None
         descending = b.crest[seen[-1]] > b.crest[seen[0]]
         foot = int(seen[-1] if descending else seen[0])
-        # the lens flattens onto the aponeurosis it lies on: a border that meets the line
-        # steeply does not end on it (the line there is another: the vasti's aponeurosis
-        # followed on past where the rectus femoris's dips under the lens)
-        near = seen[-RF_FOOT_COLUMNS:] if descending else seen[:RF_FOOT_COLUMNS]
-        around = np.arange(max(foot - 6, 0), min(foot + 7, W))
-        around = around[np.isfinite(deep.top[around])]
-        if near.size < 3 or around.size < 4:
-            return None
-        s_b = np.polyfit(near * lat, b.crest[near] * ax, 1)[0]
-        s_d = np.polyfit(around * lat, deep.top[around] * ax, 1)[0]
-        if abs(math.degrees(math.atan(s_b) - math.atan(s_d))) > RF_FOOT_MAX_DEG:
+        # (layers 1.3 also left it out where the border met the line more steeply than 45°,
+        # to leave out a line followed on past where the aponeurosis dips under the lens —
+        # which its trace now follows — but the border's path, one row down a step and at
+        # most one column sideways, is never flatter than atan(axial / lateral spacing), 37°
+        # on the twin's frames: borders that flatten onto a tilted aponeurosis were taken for
+        # steep ones, 5 of the 6 missed frames of the twin's 61-frame sweep)
+        around = np.arange(max(foot - RF_FOOT_COLUMNS, 0), min(foot + RF_FOOT_COLUMNS + 1, W))
+        if np.isfinite(deep.top[around]).sum() < 4:
             return None
         if descending:
             lo = max(lo, foot + 1)

@@ -187,3 +187,55 @@ def test_the_fascia_is_followed_where_it_tilts_past_the_frame():
         assert found.sum() >= 0.85 * meets.sum(), (found.sum(), meets.sum())
         err = np.abs(fascia.top - want)[found] * spec.spacing_mm[0]
         assert np.median(err) <= 0.2
+
+
+def test_the_rectus_femoris_is_found_where_its_borders_flatten_onto_a_tilted_aponeurosis():
+    """layers 1.4: where the rectus femoris lies on the deep aponeurosis in the middle of the
+    frame, its borders flatten onto the aponeurosis where it tilts up to the vasti's; the
+    border's path (never flatter than atan(axial / lateral spacing), 37° here) met the tilted
+    line more steeply than 45°, and 1.3 reported no site in these frames."""
+    found = good = 0
+    for truth, spec, sites in _sites("thigh", (-9.0, -3.0)):
+        sl = sites.get("rectus femoris")
+        if sl is None:
+            continue
+        found += 1
+        c = int(round(sl.p1_px[0]))
+        t = truth["rectus femoris bottom"][c] - truth["rectus femoris top"][c]
+        good += abs(_thickness(sl, spec) - t) <= TOL_MM
+    assert found == 2
+    assert good >= 1
+
+
+def test_vastus_intermedius_where_the_aponeurosis_descends_steeply_over_it():
+    """layers 1.4: at the sweep's ends the VI is measured where the deep aponeurosis descends
+    steeply (up to a row per column) toward the frame's side. Its edges smoothed along the
+    rows mixed columns where it lies at other depths (the band widened, its lower edge deep);
+    read along its own course, and its step edges halfway in intensity, the VI is within
+    tolerance (1.3: 0.18 – 0.62 mm thin on every one of these frames)."""
+    good = 0
+    where = (-39.0, -36.0, -33.0, -27.0, -24.0, 9.0, 12.0, 15.0)
+    for truth, spec, found in _sites("thigh", where):
+        sl = found.get("vastus intermedius")
+        assert sl is not None
+        c = int(round(sl.p1_px[0]))
+        t = truth["vastus intermedius bottom"][c] - truth["vastus intermedius top"][c]
+        assert abs(_thickness(sl, spec) - t) <= 0.2
+        good += abs(_thickness(sl, spec) - t) <= TOL_MM
+    assert good >= 6, f"{good} of {len(where)}"
+
+
+def test_bean_curd_surfaces_are_interfaces_where_their_echo_fades():
+    """layers 1.4: a block's surface is an interface (the gel against the block), its edges
+    both its echo's crest. Read as a band's outer echoes, where the surface's echo fades (the
+    frame's far side, the block a short stretch beside the corner at the sweep's ends) the upper
+    surface's lower edge ran on into the block's own bright scatter (1.3: the 3 mm site 0.43
+    and 1.15 mm thin at s = −35 and 36.5 mm, the 5 mm site 0.65 and 2.6 mm thin at 35.3 and
+    36.5 mm)."""
+    where = (-35.0, -33.0, 35.3, 36.5)
+    for truth, spec, found in _sites("bean-curd", where):
+        for site, tol in (("bean curd 3 mm", TOL_MM), ("bean curd 5 mm", 0.3)):
+            sl = found[site]
+            c = int(round(sl.p1_px[0]))
+            t = truth["bean curd bottom"][c] - truth["bean curd top"][c]
+            assert abs(_thickness(sl, spec) - t) <= tol, site
