@@ -86,7 +86,7 @@ LONG_FILES = {
     "tests/gui/test_scan_safety.py": 42, "tests/test_loaded_scans.py": 34,
     "tests/engine/test_cli_scan.py": 34, "tests/engine/test_calibrate_force_axes.py": 31,
     "tests/store/test_panorama_thigh.py": 27, "tests/engine/test_steps.py": 26,
-    "tests/gui/test_plot_stability.py": 26, "tests/gui/test_review.py": 23,
+    "tests/gui/test_review.py": 23,
     "tests/gui/test_panorama_view.py": 19, "tests/engine/test_calibration_in_force.py": 18,
     "tests/engine/test_calibrate_probe.py": 15, "tests/devices/test_motion_twin.py": 15,
     "tests/devices/test_camera_replay.py": 14, "tests/devices/test_camera_twin.py": 14,

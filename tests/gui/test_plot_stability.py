@@ -4,11 +4,10 @@ on the range, the range on the curve's ends): the GUI thread then repaints witho
 window freezes. That froze the scan-window tests in CI (seen with py-spy: one paint after
 another, no timer ever running); the plots' time span is now set by the window."""
 
-import time
-
 import numpy as np
 import pyqtgraph as pg
 import pytest
+from PySide6.QtCore import QCoreApplication
 
 from sarco_gui import records as R
 from sarco_gui.app import parse_gui_args
@@ -19,7 +18,7 @@ from sarco_gui.gui.windows.main_window import MainWindow
 T = np.arange(0, 300, 0.01)
 Y = 2.5 + 0.05 * np.random.default_rng(1).standard_normal(len(T))
 LENGTHS = range(500, 20_000, 37)
-SETTLE_S = 0.015  # a range that still moves after this: the loop (400+ changes a second)
+SETTLE_PASSES = 12  # a range that still moves after this many: the loop (one change a pass)
 
 
 def _restless_lengths(qtbot, follow_data: bool, lengths=LENGTHS,
@@ -62,9 +61,11 @@ def _restless(qtbot, follow_data: bool, width: int, lengths,
             set_time_span(w, T[0], T[n - 1])
         qtbot.wait(1)  # the repaint and the range change it may bring
         changes[0] = 0
-        t_end = time.monotonic() + SETTLE_S
-        while time.monotonic() < t_end:
-            qtbot.wait(1)
+        # a fixed number of passes of the event loop, not a time: the loop repaints and moves
+        # the range once a pass, however slow a loaded machine makes each (a 15 ms window
+        # saw no loop at all once, with other jobs on both cores)
+        for _ in range(SETTLE_PASSES):
+            QCoreApplication.processEvents()
         if changes[0] > 2:  # nothing was changed since: the range must stay put
             restless.append((width, n, changes[0]))
             if first:
