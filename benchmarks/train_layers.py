@@ -80,14 +80,16 @@ class PairTable:
 
 def labelled_candidates():
     """Per image: (name, group, candidate features, sup labels, deep labels, edge table,
-    pair texture table).
+    pair texture table, inner-edge samples).
 
     The edge table (None where the mask's aponeuroses have no candidate or no reference) is
     (errors, reference): for every rule of EDGE_GRID for the deep aponeurosis' upper edge
     (rows) and every rule for the superficial one's lower edge (columns), the error of the
     muscle thickness measured between the candidates nearest the masks' lines against the
-    mask's reference (inf: none measured); and that reference (px)."""
+    mask's reference (inf: none measured); and that reference (px). The inner-edge samples
+    (:func:`inner_edge_samples`) are (X, y) of the candidates nearest the masks' lines."""
     out = []
+    rng = np.random.default_rng(0)
     for f in dev_images():
         img = L._as_grey(np.array(Image.open(f)))
         mask = np.array(Image.open(DEV / "masks" / f.name))
@@ -114,8 +116,40 @@ def labelled_candidates():
         if ref is not None and None not in nearest:
             table = (_edge_table(img, box, C, nearest, ref[0]), ref[0])
         out.append((f.stem, str(img.shape), [c.features for c in C.lines], labels[0],
-                    labels[1], table, PairTable(C)))
+                    labels[1], table, PairTable(C),
+                    inner_edge_samples(img, box, C, comps, nearest, rng)))
     return out
+
+
+INNER_COLUMNS = 32  # columns sampled per labelled line for the inner-edge classifier
+INNER_FRACTION = 0.35  # of a column's samples kept (at random)
+
+
+def inner_edge_samples(img, box, C, comps, nearest, rng):
+    """(X, y) for the inner-edge classifier (``layers.inner_edge_features``): the samples
+    of INNER_COLUMNS columns of each of the candidates nearest the masks' two uppermost
+    components, each labelled "in the mask's band" from that component's top and bottom
+    rows in its column; None where neither has a candidate."""
+    S = L.edge_image(img, box)
+    W = img.shape[1]
+    Xs, ys = [], []
+    for side, k in ((+1, 0), (-1, 1)):
+        i = nearest[k] if k < len(nearest) else None
+        if i is None or k >= len(comps):
+            continue
+        comp = comps[k]
+        crest = L._edges(S, L._full_rows(C.lines[i], C.scale, box, W), C.scale)[0]
+        cols = np.flatnonzero(np.isfinite(crest) & np.isfinite(comp[0]))
+        if cols.size == 0:
+            continue
+        cols = cols[np.unique(np.linspace(0, cols.size - 1, INNER_COLUMNS).round().astype(int))]
+        cols, peak_row, offs, X = L.inner_edge_features(S, crest, C.scale, side, cols)
+        rr = peak_row[:, None] + side * offs[None, :]
+        y = (rr >= comp[0][cols][:, None]) & (rr <= comp[1][cols][:, None])
+        keep = rng.random(y.shape) < INNER_FRACTION
+        Xs.append(X[keep])
+        ys.append(y[keep])
+    return (np.concatenate(Xs), np.concatenate(ys)) if Xs else None
 
 
 def _edge_table(img, box, C, pair, ref: float) -> np.ndarray:
@@ -173,7 +207,7 @@ def choose_edges(data, idx) -> dict:
 def _sup_xy(data, idx):
     X, y, who = [], [], []
     for k in idx:
-        _, _, feats, sup, _, _, _ = data[k]
+        _, _, feats, sup, _, _, _, _ = data[k]
         for f, s in zip(feats, sup, strict=True):
             X.append(L.sup_features(f))
             y.append(s)
@@ -184,7 +218,7 @@ def _sup_xy(data, idx):
 def _deep_xy(data, idx):
     X, y, who = [], [], []
     for k in idx:
-        _, _, feats, sup, deep, _, tex = data[k]
+        _, _, feats, sup, deep, _, tex, _ = data[k]
         for i, s in enumerate(sup):
             if not s:
                 continue
@@ -217,17 +251,46 @@ def export(model) -> dict:
             "trees": trees}
 
 
+def export_hist(m) -> dict:
+    """A histogram gradient-boosting classifier as the same arrays (left where x ≤ the
+    threshold, as scikit-learn's; its leaves already carry the learning rate)."""
+    trees = []
+    for (pred,) in m._predictors:
+        nd = pred.nodes
+        leaf = nd["is_leaf"].astype(bool)
+        trees.append({"feature": np.where(leaf, -2, nd["feature_idx"].astype(np.int64)).tolist(),
+                      "threshold": np.where(leaf, -2.0, nd["num_threshold"]).tolist(),
+                      "left": np.where(leaf, -1, nd["left"].astype(np.int64)).tolist(),
+                      "right": np.where(leaf, -1, nd["right"].astype(np.int64)).tolist(),
+                      "value": nd["value"].tolist()})
+    return {"init": float(np.ravel(m._baseline_prediction)[0]), "rate": 1.0, "trees": trees}
+
+
+def train_inner_edge(data, idx) -> dict:
+    """The inner-edge classifier on the images ``idx``' labelled lines: 100 trees of depth
+    3 (histogram gradient boosting: its ~10⁵ samples in seconds)."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    samples = [data[k][7] for k in idx if data[k][7] is not None]
+    X = np.concatenate([s[0] for s in samples])
+    y = np.concatenate([s[1] for s in samples])
+    m = HistGradientBoostingClassifier(max_iter=100, max_depth=3, learning_rate=0.1,
+                                       early_stopping=False, random_state=0).fit(X, y)
+    return export_hist(m)
+
+
 def train(data, idx) -> dict:
     return {"superficial": export(_fit(*_sup_xy(data, idx)[:2])),
             "deep": export(_fit(*_deep_xy(data, idx)[:2])),
-            "edges": choose_edges(data, idx)}
+            "edges": choose_edges(data, idx),
+            "inner_edge": train_inner_edge(data, idx)}
 
 
 def score(data, idx, model) -> dict[int, tuple[bool, bool]]:
     """Per image: (superficial right, both right) when the model picks."""
     out = {}
     for k in idx:
-        _, _, feats, sup, deep, _, tex = data[k]
+        _, _, feats, sup, deep, _, tex, _ = data[k]
         i, j, _, _ = L.pick_pair(feats, model, tex)
         out[k] = (i is not None and sup[i], i is not None and j is not None and sup[i]
                   and deep[j])
@@ -286,7 +349,8 @@ def main(argv=None) -> int:
                   file=sys.stderr)
             return 1
         model["scan_deep"] = shipped["scan_deep"]
-        model["features"] = {"superficial": L.SUP_FEATURES, "deep": L.DEEP_FEATURES}
+        model["features"] = {"superficial": L.SUP_FEATURES, "deep": L.DEEP_FEATURES,
+                             "inner_edge": L.INNER_FEATURES}
         model["trained_on"] = "dltrack-apo dev set, 192 images (benchmarks/train_layers.py)"
         L.MODEL_PATH.write_text(json.dumps(model, separators=(",", ":")) + "\n")
         print(f"wrote {L.MODEL_PATH}")

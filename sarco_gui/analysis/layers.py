@@ -53,7 +53,11 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.4"  # 1.4 — images of any scanner: a line on the region's first or last
+ALGORITHM = "layers 1.5"  # 1.5 — images of any scanner: the aponeuroses' inner edges (the
+# superficial one's lower, the deep one's upper) where a per-pixel classifier of the band's
+# grey profile, trained on the dev set's masks, predicts the band ends (learned_inner_edge;
+# the edge rule where it finds none); the scanner's own frames unchanged. 1.4 — images of
+# any scanner: a line on the region's first or last
 # rows (BORDER_ROWS: the skin or probe face where an export is cropped at it, a black margin's
 # edge) is not taken for an aponeurosis; the pair is chosen jointly over the two likeliest
 # superficial lines where the likeliest has a deep line (pick_pair); the scanner's own frames
@@ -227,8 +231,10 @@ def analyse(image, spacing_mm=None, column: float | None = None, *,
         classified = _classify_scan_frame(cands, box, spacing, model, bone=not phantom)
     else:
         classified = _classify(cands, model)
+    generic = None if scan else (model or load_model())
     return _measure(img, box, classified, spacing, column, scan=scan, phantom=phantom,
-                    edge_rule=None if scan else (model or load_model()).get("edges"))
+                    edge_rule=None if scan else generic.get("edges"),
+                    inner_edge=None if scan else generic.get("inner_edge"))
 
 
 # --- the image ------------------------------------------------------------------------------
@@ -667,6 +673,28 @@ def _ensemble(model: dict, X) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-z))
 
 
+def _ensemble_many(model: dict, X) -> np.ndarray:
+    """:func:`_ensemble` for many samples (the same probabilities, several times faster):
+    every node's comparison made at once on the samples laid out by feature, then the trees
+    walked on those booleans."""
+    XT = np.ascontiguousarray(np.asarray(X, np.float64).T)
+    feat, thr, leaves, depth = _complete_trees(model)
+    n_trees, n_inner = feat.shape
+    if XT.shape[1] and int(feat.max()) >= XT.shape[0]:
+        raise ValueError(f"the layer model's trees read feature {int(feat.max())} but only "
+                         f"{XT.shape[0]} were given: a model and code of different versions")
+    C = (XT[feat.ravel()] > thr.ravel()[:, None]).reshape(n_trees, n_inner, -1)
+    k = np.zeros((n_trees, XT.shape[1]), np.intp)  # heap index, per tree and sample
+    for level in range(depth):
+        right = np.zeros(k.shape, bool)
+        for node in range(2 ** level - 1, 2 ** (level + 1) - 1):
+            right |= (k == node) & C[:, node, :]
+        k = 2 * k + 1 + right
+    leaf = k - n_inner + (np.arange(n_trees) * 2 ** depth)[:, None]
+    z = model["init"] + model["rate"] * leaves.ravel()[leaf].sum(axis=0)
+    return 1.0 / (1.0 + np.exp(-z))
+
+
 _TREE_CACHE: dict[int, tuple] = {}
 
 
@@ -1096,6 +1124,138 @@ EDGE_RULE = {"top": ["steep", 1.0, 6.0], "bottom": ["steep", 1.0, 6.0]}
 rule of ``layers 1.1``). The shipped model carries the rule chosen on the dev set."""
 
 
+INNER_REACH = 12.0  # working px from a band's crest toward the muscle the inner edge is looked for
+INNER_BACK = 3.0  # … and from its crest away from the muscle
+INNER_SIGMAS = (0.7, 1.5, 3.0)  # working px: the profile's scales (ilastik's σ)
+INNER_STRIDE = 2.0  # working columns between the profiles the inner edge is predicted on
+INNER_FIRST = 4.0  # working px past the crest classified first (then further where needed)
+INNER_FEATURES = (["offset", "grey"]
+                  + [f"{k}{s}" for s in INNER_SIGMAS for k in ("g", "d1_", "d2_")]
+                  + ["run_min", "ahead_max", "peak", "contrast", "deep"])
+"""The numbers of each sample of a band's profile the inner-edge classifier reads
+(:func:`inner_edge_features`)."""
+
+
+def inner_edge_features(S: np.ndarray, crest: np.ndarray, scale: float, side: int,
+                        cols: np.ndarray | None = None):
+    """(columns, peak rows, offsets, X (columns, samples, INNER_FEATURES)) of a band's grey
+    profiles on the edge image ``S``: in each column the crest's peak (the brightest row
+    within 2 working px of ``crest``) and the samples ``offsets`` full px from it, positive
+    toward the muscle (``side`` +1: down, a superficial aponeurosis; −1: up, a deep one),
+    INNER_BACK working px behind it to INNER_REACH ahead. Per sample: its offset (working
+    px); its grey normalised by the crest's and the floor's (the darkest, lightly smoothed,
+    within the reach ahead); at each of INNER_SIGMAS that grey Gaussian-smoothed, its first
+    and second derivatives (scale-normalised); the lowest normalised grey between the crest
+    and it, the highest still ahead; the crest's grey and contrast (/255); and which side."""
+    H = S.shape[0]
+    if cols is None:
+        cols = np.flatnonzero(np.isfinite(crest))
+    if cols.size == 0:
+        return cols, None, None, None
+    search = max(2, int(round(2.0 / scale)) + 1)
+    base = np.rint(crest[cols]).astype(np.intp)
+    wo = np.arange(-search, search + 1)
+    r = base[:, None] + wo[None, :]
+    win = np.where((r >= 0) & (r < H), S[np.clip(r, 0, H - 1), cols[:, None]], np.nan)
+    win = np.where(np.isfinite(win), win, -np.inf)
+    peak_row = base + wo[np.argmax(win, axis=1)]
+    reach = max(4, int(round(INNER_REACH / scale)))
+    back = max(2, int(round(INNER_BACK / scale)))
+    pad = int(np.ceil(3 * max(INNER_SIGMAS) / scale)) + 1
+    offs = np.arange(-back - pad, reach + pad + 1)
+    rows = peak_row[:, None] + side * offs[None, :]
+    ok = (rows >= 0) & (rows < H)
+    prof = np.where(ok, S[np.clip(rows, 0, H - 1), cols[:, None]], np.nan)
+    # NaN (off the image or the region): the nearest valid sample along the profile
+    fin = np.isfinite(prof)
+    idx = np.maximum.accumulate(np.where(fin, np.arange(prof.shape[1])[None, :], 0), axis=1)
+    prof = np.take_along_axis(prof, idx, axis=1)
+    fin = np.isfinite(prof)
+    first = np.argmax(fin, axis=1)
+    prof = np.where(fin, prof, prof[np.arange(len(cols)), first][:, None])
+    prof = np.where(np.isfinite(prof), prof, 0.0)
+    z = back + pad  # the peak's sample
+    n_out = back + reach + 1
+    sl = slice(pad, pad + n_out)
+    peak = prof[:, z]
+    g0 = ndi.gaussian_filter1d(prof, INNER_SIGMAS[0] / scale, axis=1, mode="nearest")
+    floor = g0[:, z:z + reach + 1].min(axis=1)
+    span = np.maximum(peak - floor, 1.0)
+    gn = (prof - floor[:, None]) / span[:, None]
+    feats = [np.broadcast_to(offs[None, sl] * scale, (len(cols), n_out)), gn[:, sl]]
+    for s in INNER_SIGMAS:
+        sf = s / scale
+        feats.append(ndi.gaussian_filter1d(gn, sf, axis=1, mode="nearest")[:, sl])
+        feats.append(ndi.gaussian_filter1d(gn, sf, axis=1, order=1, mode="nearest")[:, sl] * sf)
+        feats.append(ndi.gaussian_filter1d(gn, sf, axis=1, order=2, mode="nearest")[:, sl]
+                     * sf * sf)
+    gs = (g0[:, sl] - floor[:, None]) / span[:, None]  # (the smoothing is linear)
+    run = np.empty_like(gs)
+    run[:, back:] = np.minimum.accumulate(gs[:, back:], axis=1)
+    run[:, :back] = np.minimum.accumulate(gs[:, back::-1], axis=1)[:, 1:][:, ::-1]
+    ahead = np.maximum.accumulate(gs[:, ::-1], axis=1)[:, ::-1]
+    feats += [run, ahead,
+              np.broadcast_to((peak / 255.0)[:, None], gs.shape),
+              np.broadcast_to(((peak - floor) / 255.0)[:, None], gs.shape),
+              np.full(gs.shape, 1.0 if side < 0 else 0.0)]
+    X = np.stack([np.asarray(f, np.float64) for f in feats], axis=2)
+    return cols, peak_row, offs[sl], X
+
+
+def learned_inner_edge(S: np.ndarray, crest: np.ndarray, scale: float, side: int,
+                       model: dict, stride: float | None = INNER_STRIDE) -> np.ndarray:
+    """A band's inner edge per column (the masks' convention: a superficial band's last row,
+    a deep band's first), where the band the inner-edge classifier (the model's
+    ``"inner_edge"``, trained on the dev set's masks) predicts about the crest ends toward
+    the muscle (its probability falling through 0.5, interpolated between the samples); NaN
+    where it does not end within the reach. Predicted every ``stride`` working columns
+    (None: every column) and interpolated between them."""
+    W = S.shape[1]
+    out = np.full(W, np.nan)
+    cols = np.flatnonzero(np.isfinite(crest))
+    if cols.size == 0:
+        return out
+    if stride is not None:
+        step = max(1, int(round(stride / scale)))
+        cols = np.unique(np.concatenate([cols[::step], cols[-1:]]))
+    cols, peak_row, offs, X = inner_edge_features(S, crest, scale, side, cols)
+    nc, ns, nf = X.shape
+    z = int(np.flatnonzero(offs == 0)[0])
+    n = np.arange(nc)
+    # the samples are classified outward in chunks, each only in the columns whose band has
+    # not ended yet (the same edges as classifying them all, at a fraction of the trees'
+    # cost: most bands end within a few working px of the crest)
+    p = np.full((nc, ns), np.nan)
+    hi = min(ns, z + 2 + max(2, int(round(INNER_FIRST / scale))))
+    p[:, :hi] = _ensemble_many(model, X[:, :hi].reshape(-1, nf)).reshape(nc, hi)
+    start = np.argmax(p[:, :z + 2], axis=1)  # the band's likeliest sample about the crest
+    after = np.arange(ns)[None, :] > start[:, None]
+    while hi < ns:
+        going = (p[n, start] >= 0.5) & ~(after[:, :hi] & (p[:, :hi] < 0.5)).any(axis=1)
+        if not going.any():
+            break
+        lo, hi = hi, min(ns, 2 * hi - z)
+        p[going, lo:hi] = _ensemble_many(model, X[going, lo:hi].reshape(-1, nf)).reshape(
+            -1, hi - lo)
+    below = after & (p < 0.5)
+    ends = below.any(axis=1) & (p[n, start] >= 0.5)
+    j = np.argmax(below, axis=1)  # the first sample past the band
+    pin, pout = p[n, j - 1], p[n, j]
+    frac = np.clip((pin - 0.5) / np.maximum(pin - pout, 1e-9), 0.0, 1.0)
+    edge = peak_row + side * (offs[np.maximum(j - 1, 0)] + frac - 0.5)
+    if stride is None:
+        out[cols[ends]] = edge[ends]
+        return out
+    if ends.sum() >= 2:
+        at = cols[ends]
+        span = np.arange(at[0], at[-1] + 1)
+        span = span[np.isfinite(crest[span])]
+        out[span] = np.interp(span, at, edge[ends])
+    elif ends.any():
+        out[cols[ends]] = edge[ends]
+    return out
+
+
 BAND_REACH_MM = 4.0
 """The scanner's frames: how far from its crest a band's outer echo is looked for (skin,
 fascia and aponeuroses are thinner than this)."""
@@ -1480,10 +1640,12 @@ def _blur(a: np.ndarray, sigma_rows: float, sigma_cols: float) -> np.ndarray:
 
 
 def _measure(img, box, classified, spacing, column, scan: bool = False,
-             phantom: bool = False, edge_rule: dict | None = None) -> Analysis:
+             phantom: bool = False, edge_rule: dict | None = None,
+             inner_edge: dict | None = None) -> Analysis:
     """Edges, thicknesses and echo intensity of the classified lines. ``scan``: one of the
     scanner's own frames, with its spacing (edges at the echoes, on the envelope); else
-    edges by ``edge_rule`` (:func:`_edges`)."""
+    edges by ``edge_rule`` (:func:`_edges`), the aponeuroses' inner edges by the
+    ``inner_edge`` classifier where it finds one (:func:`learned_inner_edge`)."""
     H, W = img.shape
     r0, r1, c0, c1 = box
     scale = work_scale(box)
@@ -1545,6 +1707,14 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                                                           pulse_sigma=pulse)[0])
         else:
             crest, top, bot = _edges(S, rows, scale, edge_rule)
+            if inner_edge is not None and kind in ("superficial aponeurosis",
+                                                   "deep aponeurosis"):
+                side = 1 if kind == "superficial aponeurosis" else -1
+                e = learned_inner_edge(S, crest, scale, side, inner_edge)
+                if side > 0:
+                    bot = np.where(np.isfinite(e), e, bot)
+                else:
+                    top = np.where(np.isfinite(e), e, top)
         lines.append(Line(kind, crest, top, bot, float(c.features.get("strength", 0.0)),
                           float(c.features.get("coverage", 0.0))))
     face = None

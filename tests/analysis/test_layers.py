@@ -29,7 +29,7 @@ def test_the_bundled_real_images_are_there():
 
 def test_muscle_thickness_on_real_images_matches_the_masks():
     """max(5 px, 3 %) of the mask-derived inner-edge distance, as the issue's target; the
-    whole dev set passes 89 % with the shipped model (in-sample; 84 % 5-fold), these at least
+    whole dev set passes 90 % with the shipped model (in-sample; 87 % 5-fold), these at least
     9 of 11."""
     passed = []
     for path in REAL:
@@ -218,6 +218,73 @@ def test_the_edge_rules_place_a_band_s_edges_where_its_grey_falls():
         _, top, bot = layers._edges(S, crest, 0.5, rule)
         assert abs(np.nanmedian(top) - 59.5) <= 1.0, rule
         assert abs(np.nanmedian(bot) - 67.5) <= 1.0, rule
+
+
+def test_the_model_carries_an_inner_edge_classifier_for_the_generic_path_only():
+    """layers 1.5: the aponeuroses' inner edges are learned from the dev set's masks (a
+    per-pixel classifier of the band's grey profile, benchmarks/train_layers.py)."""
+    m = layers.load_model()
+    ie = m["inner_edge"]
+    assert len(ie["trees"]) > 0
+    assert m["features"]["inner_edge"] == list(layers.INNER_FEATURES)
+    assert max(max(t["feature"]) for t in ie["trees"]) < len(layers.INNER_FEATURES)
+    # the scanner's own frames do not use it: the same lines with it or without it
+    img, _ = _real(REAL[0])
+    plain = {k: v for k, v in m.items() if k != "inner_edge"}
+    a = analyse(img, (0.08, 0.1), model=m, scan_subject="thigh")
+    b = analyse(img, (0.08, 0.1), model=plain, scan_subject="thigh")
+    assert a.muscle.thickness_px == b.muscle.thickness_px
+    for x, y in zip(a.lines, b.lines, strict=True):
+        np.testing.assert_array_equal(x.top, y.top)
+        np.testing.assert_array_equal(x.bottom, y.bottom)
+
+
+def test_the_aponeuroses_inner_edges_are_the_learned_ones_on_real_images():
+    """layers 1.5: where the classifier finds the band's end, the superficial aponeurosis's
+    lower edge and the deep one's upper edge are its, not the edge rule's (1.4); their
+    outer edges stay the rule's."""
+    m = layers.load_model()
+    plain = {k: v for k, v in m.items() if k != "inner_edge"}
+    changed = 0
+    for path in REAL[:4]:
+        img, _ = _real(path)
+        a = analyse(img)
+        r = analyse(img, model=plain)
+        S = layers.edge_image(layers._as_grey(img), a.region)
+        scale = layers.work_scale(a.region)
+        by = {ln.kind: ln for ln in a.lines}
+        rule = {ln.kind: ln for ln in r.lines}
+        for kind, side, edge, outer in (("superficial aponeurosis", 1, "bottom", "top"),
+                                        ("deep aponeurosis", -1, "top", "bottom")):
+            ln = by[kind]
+            e = layers.learned_inner_edge(S, ln.crest, scale, side, m["inner_edge"])
+            ok = np.isfinite(e)
+            assert ok.mean() > 0.5
+            np.testing.assert_allclose(getattr(ln, edge)[ok], e[ok])
+            np.testing.assert_array_equal(getattr(ln, outer), getattr(rule[kind], outer))
+            changed += not np.allclose(getattr(ln, edge), getattr(rule[kind], edge),
+                                       equal_nan=True)
+    assert changed >= 4
+
+
+def test_the_learned_inner_edge_ends_a_plain_band_where_its_grey_falls():
+    """A bright band of rows 60–67 or 60–71 (a blurred step profile), at two working
+    scales: the learned inner edge is the band's last row below it (superficial side) and
+    its first row above it (deep side), within a pixel."""
+    from scipy.ndimage import gaussian_filter1d
+
+    m = layers.load_model()["inner_edge"]
+    for scale in (0.5, 0.25):
+        for th in (8, 12):
+            img = np.full((300, 120), 30.0)
+            img[60:60 + th] = 200.0
+            S = gaussian_filter1d(img, 1.0, axis=0)
+            crest = np.full(120, 60 + th / 2 - 0.5)
+            bot = layers.learned_inner_edge(S, crest, scale, +1, m)
+            top = layers.learned_inner_edge(S, crest, scale, -1, m)
+            assert np.isfinite(bot).all() and np.isfinite(top).all()
+            assert abs(np.median(bot) - (60 + th - 1)) <= 1.0, (scale, th)
+            assert abs(np.median(top) - 60) <= 1.0, (scale, th)
 
 
 def _texture_of(img: np.ndarray, lines: list[float]):
