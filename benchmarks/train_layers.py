@@ -18,7 +18,12 @@ carries the edge rule (``"edges"``: one of EDGE_GRID for the bands' upper edges,
 lower edges), chosen on the same training images as the trees (:func:`choose_edges`), so a
 cross-validated model has chosen it without its held-out images; and the scanner-frame path's
 deep classifier (``"scan_deep"``), copied unchanged from the model it replaces (that of
-layers 1.1): its picks on the project's own frames are judged on the twin, not here.
+layers 1.1): its picks on the project's own frames are judged on the twin, not here. And
+(layers 1.5) the inner-edge classifier (``"inner_edge"``, :func:`train_inner_edge`): each
+sample of the grey profile about the lines the masks label (``layers.inner_edge_features``)
+scored as inside the mask's band or not, from which ``layers.learned_inner_edge`` places the
+aponeuroses' inner edges; trained on the same training images as the rest, so a
+cross-validated model has it without its held-out images too.
 
 Cross-validation, both printed: **leave one scanner out** (the images are grouped by their
 size, which is the scanner's export format; a model trained on the other groups is scored on
