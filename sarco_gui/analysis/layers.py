@@ -53,7 +53,10 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.4"  # 1.4 — images of any scanner: a line on the region's first or last
+ALGORITHM = "layers 1.5"  # 1.5 — the scanner's own frames: a phantom block's surface where
+# its echo does not stand out is at the step of the block's scatter (or its faint echo on the
+# step) where its crest lay farther from the step than 3 pulse σ (a speckle peak inside the
+# block). 1.4 — images of any scanner: a line on the region's first or last
 # rows (BORDER_ROWS: the skin or probe face where an export is cropped at it, a black margin's
 # edge) is not taken for an aponeurosis; the pair is chosen jointly over the two likeliest
 # superficial lines where the likeliest has a deep line (pick_pair). The scanner's own frames:
@@ -1470,6 +1473,102 @@ def _block_extent(S: np.ndarray, lines: list) -> list:
     return out
 
 
+BLOCK_STEP_PULSES = 3.0
+"""A phantom block's surface is kept at its echo's crest where that lies within this many pulse
+σ of the step of the scattering (its echo, blurred); farther, the crest is a speckle peak of
+the block beside it and the surface is the step (see _block_steps)."""
+BLOCK_LEVELS = (0.1, 0.3)  # of the block's thickness inside it (the block's level) and …
+BLOCK_GEL = (0.1, 0.6)  # … outside it (the gel's)
+BLOCK_STEP_ECHO = 1.2
+"""Where the surface was moved to its step, its faint echo is there if the brightest envelope
+within BLOCK_STEP_PULSES of the steps is, on average over those columns, this many times the
+brightest within as much of a point four times as far inside the block (the same statistic
+on the block's own speckle)."""
+
+
+def _block_steps(E: np.ndarray, lines: list, echo_seen: dict, reach: int,
+                 pulse: float | None) -> list:
+    """A phantom block's surfaces where their specular echo is not seen (tilted from the
+    beam, or faint): the surface is the step of the scattering, where the intensity is halfway
+    between the block's level and the gel's — not the brightest speckle near the surface's
+    course, which can lie well inside the block's own scatter (at the sweep's end 1 – 1.5 mm
+    inside it). Per column, within half of ``reach`` of the crest, the step that best
+    separates the block's side from the gel's (the maximum of the summed envelope less the
+    halfway level, from the block's side out); the levels the median envelopes inside the
+    block near the surface (BLOCK_LEVELS of its thickness) and in the gel beyond it
+    (BLOCK_GEL). The crest is kept where it lies within BLOCK_STEP_PULSES of the step. The
+    step of a surface that still echoes faintly lies on its echo's outer flank (the echo is
+    brighter than halfway): where the moved columns' brightest envelope near their steps stands
+    out of the block's speckle beside them (BLOCK_STEP_ECHO), each is its echo's crest — the
+    brightest row within BLOCK_STEP_PULSES of its step."""
+    kinds = [ln.kind for ln in lines]
+    if "superficial aponeurosis" not in kinds or "deep aponeurosis" not in kinds:
+        return lines
+    sup = lines[kinds.index("superficial aponeurosis")]
+    deep = lines[kinds.index("deep aponeurosis")]
+    both = np.isfinite(sup.crest) & np.isfinite(deep.crest)
+    if both.sum() < 8:
+        return lines
+    H, W = E.shape
+    cols = np.flatnonzero(both)
+    a, b = sup.crest[cols], deep.crest[cols]
+    gap = float(np.median(b - a))
+    if gap < 8:
+        return lines
+    rr = np.arange(H)[:, None]
+    Ec = E[:, cols]
+
+    def level(lo, hi):  # the median envelope between rows lo and hi (per column) in the image
+        m = (rr >= lo[None, :]) & (rr < hi[None, :]) & np.isfinite(Ec)
+        return float(np.median(Ec[m])) if m.sum() >= 8 else None
+
+    h = max(2, reach // 2)
+    gate = BLOCK_STEP_PULSES * (pulse if pulse is not None else 1.0)
+    (i0, i1), (g0, g1) = BLOCK_LEVELS, BLOCK_GEL
+    out = []
+    for ln in lines:
+        if (ln is sup or ln is deep) and ln.kind in echo_seen:
+            upper = ln is sup
+            gel = level(a - g1 * gap, a - g0 * gap) if upper else level(b + g0 * gap,
+                                                                       b + g1 * gap)
+            block = level(a + i0 * gap, a + i1 * gap) if upper else level(b - i1 * gap,
+                                                                         b - i0 * gap)
+            if gel is not None and block is not None and block > 1.5 * gel:
+                half = math.sqrt(0.5 * (block ** 2 + gel ** 2))  # halfway in intensity
+                y = ln.crest.copy()
+                w = int(math.ceil(gate))
+                d = 1 if upper else -1
+                cs = np.flatnonzero(np.isfinite(ln.crest) & ~echo_seen[ln.kind])
+                r = np.rint(ln.crest[cs]).astype(np.intp)
+                cs, r = cs[(r - h >= 0) & (r + h < H)], r[(r - h >= 0) & (r + h < H)]
+                # per column the rows r − h … r + h, from the block's side out: below the upper
+                # surface, above the lower
+                offs = np.arange(h, -h - 1, -1) if upper else np.arange(-h, h + 1)
+                rows = r[:, None] + offs[None, :]
+                p = E[rows, cs[:, None]] - half
+                ok = np.isfinite(p).all(axis=1)
+                i = np.argmax(np.cumsum(np.where(np.isfinite(p), p, 0.0), axis=1), axis=1)
+                ok &= i < offs.size - 1
+                # the step lies between the last row on the block's side and the next
+                step = r + offs[i] - d * 0.5
+                ok &= np.abs(step - ln.crest[cs]) > gate
+                cs, step = cs[ok], step[ok]
+                y[cs] = step
+                q = np.rint(step).astype(np.intp)
+                fq = q + d * 4 * w
+                inside = (q - w >= 0) & (q + w < H) & (fq - w >= 0) & (fq + w < H)
+                if inside.sum() >= 8:
+                    win = np.arange(-w, w + 1)[None, :]
+                    cq, q, fq = cs[inside], q[inside], fq[inside]
+                    near = E[q[:, None] + win, cq[:, None]]
+                    far = E[fq[:, None] + win, cq[:, None]]
+                    if np.mean(near.max(axis=1)) >= BLOCK_STEP_ECHO * np.mean(far.max(axis=1)):
+                        y[cq] = q - w + np.argmax(near, axis=1)
+                ln = Line(ln.kind, ln.crest, y, y.copy(), ln.strength, ln.coverage)
+        out.append(ln)
+    return out
+
+
 BLOCK_FACE = "block end face"
 BLOCK_FACE_BIN_MM = 1.0  # the end face is found on rows averaged over bins this deep …
 BLOCK_FACE_REACH_MM = 5.0  # … within this of the corner, the levels taken 3 – 6 mm from it
@@ -1673,6 +1772,8 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
         if "superficial aponeurosis" in raw and "deep aponeurosis" in raw:
             face = _block_end_face(img, raw["superficial aponeurosis"],
                                    raw["deep aponeurosis"], spacing)
+        if reach is not None:  # (the end face is found from the surfaces' echoes)
+            lines = _block_steps(E, lines, echo_seen, reach, pulse)
         cut = np.isfinite(face.crest) if face is not None else np.zeros(W, bool)
         # the lower surface ends where the end face meets it: beyond, it is not followed
         lines = [ln if ln.kind == "line" else

@@ -239,3 +239,22 @@ def test_bean_curd_surfaces_are_interfaces_where_their_echo_fades():
             c = int(round(sl.p1_px[0]))
             t = truth["bean curd bottom"][c] - truth["bean curd top"][c]
             assert abs(_thickness(sl, spec) - t) <= tol, site
+
+
+def test_bean_curd_surfaces_at_their_step_where_the_crest_is_speckle():
+    """layers 1.5: at the sweep's end (the block a short stretch at the frame's side, both
+    surfaces tilted from the beam) neither surface's echo stands out, and each was followed
+    along the brightest speckle near its course, 1 – 1.5 mm inside the block (1.4: the 5 mm
+    site 1.3 – 2.5 mm thin at s = 37 – 40 mm, the 3 mm site 0.2 – 2.2 mm); now at the step of
+    the block's scatter, or at the faint echo on the step."""
+    where = (37.0, 38.0, 39.0, 40.0)
+    good = 0
+    for truth, spec, found in _sites("bean-curd", where):
+        for site, tol in (("bean curd 3 mm", 0.2), ("bean curd 5 mm", 0.15)):
+            sl = found[site]
+            c = int(round(sl.p1_px[0]))
+            t = truth["bean curd bottom"][c] - truth["bean curd top"][c]
+            err = abs(_thickness(sl, spec) - t)
+            assert err <= tol, (site, err)
+            good += site == "bean curd 5 mm" and err <= TOL_MM
+    assert good >= 3, f"{good} of {len(where)}"
