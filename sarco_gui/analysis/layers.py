@@ -56,7 +56,9 @@ __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", 
 ALGORITHM = "layers 1.5"  # 1.5 — the scanner's own frames: a phantom block's surface where
 # its echo does not stand out is at the step of the block's scatter (or its faint echo on the
 # step) where its crest lay farther from the step than 3 pulse σ (a speckle peak inside the
-# block). 1.4 — images of any scanner: a line on the region's first or last
+# block); the deep aponeurosis is a band: an edge of it that would lie on its crest (its
+# scatter one hump, no echo at the interface) is at its step.
+# 1.4 — images of any scanner: a line on the region's first or last
 # rows (BORDER_ROWS: the skin or probe face where an export is cropped at it, a black margin's
 # edge) is not taken for an aponeurosis; the pair is chosen jointly over the two likeliest
 # superficial lines where the likeliest has a deep line (pick_pair). The scanner's own frames:
@@ -1128,7 +1130,8 @@ FALL_LEVEL = 0.5  # the band ends where its grey falls this far from its crest t
 
 def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, reach: int,
                 trim: bool = True, pulse_sigma: float | None = None, below_only: bool = False,
-                step_gap: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                step_gap: float | None = None, thick: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Refined crest, upper and lower edges of a band, per column (rows), on the scanner's
     frames: a tissue boundary echoes specularly, centred on the boundary, so a band's edges
     are its outermost echoes — on each side, the last local maximum of the grey profile
@@ -1137,7 +1140,11 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     the grey levels ``S``, the echoes' positions on the envelope ``E`` (on a log-compressed
     display an echo's maximum is pulled toward the brighter tissue beside it).
     ``below_only``: where the line is seen is judged against the tissue below it only (the
-    skin's echo, whose other side is the probe face and the skin itself)."""
+    skin's echo, whose other side is the probe face and the skin itself). ``thick`` (with
+    ``step_gap``): the line is a band, not an interface (the deep aponeurosis, a sheet of
+    tendon 0.5 – 2 mm thick): where an edge would lie on its crest — the band's own scatter a
+    single hump, no echo at its interface — that edge is its step, as past a tilted band's
+    last echo."""
     H, W = S.shape
     top, bot, ref = np.full(W, np.nan), np.full(W, np.nan), np.full(W, np.nan)
     bp = _band_profiles(S, crest, scale, reach, E)
@@ -1180,7 +1187,9 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
             # on). On the log-compressed grey the halfway level is the amplitudes' geometric
             # mean, reached farther out the more the step is blurred (a tilted band's, by the
             # beam's width × its slope)
-            m = np.flatnonzero(fell & (f > 0) & (f - last > step_gap))
+            # (``thick``: a line known to be a band, whose edge on its crest — no echo of its
+            # own between the crest and the fall — is the band's step too)
+            m = np.flatnonzero(fell & (f > 0) & ((f - last > step_gap) | (thick & (last == 0))))
             if m.size:
                 lm, fm, jm, em = last[m], f[m], j, ev[m]
                 band = (jm >= lm[:, None]) & (jm < fm[:, None])
@@ -1754,7 +1763,8 @@ def _measure(img, box, classified, spacing, column, scan: bool = False,
                 traced = np.where(np.isfinite(traced), traced, crest)  # else as it was found
                 crest, top, bot = _echo_edges_along(img, S, E, traced, box, scale, reach,
                                                     sig_ax, trim=True, pulse_sigma=pulse,
-                                                    step_gap=STEP_GAP_PULSES * pulse)
+                                                    step_gap=STEP_GAP_PULSES * pulse,
+                                                    thick=True)
             if not phantom:  # (a phantom's block is first cut to its extent)
                 top, bot = _smooth_along(top), _smooth_along(bot)
             elif kind in ("superficial aponeurosis", "deep aponeurosis"):
