@@ -1896,7 +1896,13 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
         return out
     side = max(2, reach // 3)  # the band's half-width: the tissue is looked at beyond it
 
-    cum = np.concatenate([np.zeros((1, E.shape[1])), np.nancumsum(E, axis=0, dtype=np.float64)])
+    # E's running sums down the columns (NaN as 0), in float64: np.nancumsum(E, axis=0)'s
+    # numbers, added a row at a time (numpy accumulates along the first axis column by
+    # column, several times slower)
+    filled = np.where(np.isnan(E), 0.0, E)
+    cum = np.zeros((E.shape[0] + 1, E.shape[1]))
+    for i, row in enumerate(filled):
+        np.add(cum[i], row, out=cum[i + 1])
 
     def mean(c: int, a: int, b: int) -> float:  # of E[a:b, c] (inside the image's rows)
         return float((cum[b, c] - cum[a, c]) / (b - a))
