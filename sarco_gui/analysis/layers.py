@@ -1797,9 +1797,8 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
         reach = np.minimum(far, r1 - 1 - (k + 3))
         b_off = np.arange(far + 1)[None, :]
         b_idx = k[:, None] + 3 + b_off
-        below = np.nanmedian(np.where(b_off <= reach[:, None],
-                                      G[np.clip(b_idx, 0, G.shape[0] - 1), cs[:, None]],
-                                      np.nan), axis=1)
+        below = _row_median(G[np.clip(b_idx, 0, G.shape[0] - 1), cs[:, None]],
+                            b_off <= reach[:, None])
         good = (hi >= lo) & (G[k, cs] >= above + ratio) & (below < SHADOW_RATIO * above)
         out[cs[good]] = k[good]
     ok = np.isfinite(out)
