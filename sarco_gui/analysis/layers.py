@@ -459,7 +459,7 @@ def candidates(img: np.ndarray, box) -> Candidates:
     found: list[Candidate] = []
     for r, k in sorted(peaks.tolist(), key=lambda rk: -P[rk[0], rk[1]]):
         rows, ev = _follow(R, 2.0 * r + 0.5, float(slopes[k]))
-        c = Candidate(rows, ev, float(P[r, k]), float(SLOPES_DEG[k]), float(np.median(rows)))
+        c = Candidate(rows, ev, float(P[r, k]), float(SLOPES_DEG[k]), _median(rows))
         if any(abs(c.mid - o.mid) < MERGE_FRACTION * h for o in found):
             continue  # the same band found again at a neighbouring slope: keep the stronger
         found.append(c)
@@ -968,7 +968,7 @@ def extent(c: Candidate) -> np.ndarray:
 
 
 def _extent(ev: np.ndarray) -> np.ndarray:
-    seen = ev > TRIM_FRACTION * max(float(np.median(ev)), 1e-6)
+    seen = ev > TRIM_FRACTION * max(_median(ev), 1e-6)
     d = np.diff(np.concatenate([[0], seen.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
     out = np.zeros_like(seen)
@@ -1357,7 +1357,7 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
             break
         fit = spl
         r = y[x] - spl(x)
-        sd = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-3
+        sd = 1.4826 * _median(np.abs(r[keep] - _median(r[keep]))) + 1e-3
         new = np.abs(r) <= SMOOTH_REJECT * max(sd, 0.15)
         if new.sum() < 8 or (new == keep).all():
             keep = new if new.sum() >= 8 else keep
@@ -1401,7 +1401,7 @@ def _smooth_surface(y: np.ndarray, echo: np.ndarray | None) -> np.ndarray:
     for _ in range(3):
         coef = np.polyfit(u[keep], y[xe[keep]], SURFACE_DEGREE)
         r = y[xe] - np.polyval(coef, u)
-        sd = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-3
+        sd = 1.4826 * _median(np.abs(r[keep] - _median(r[keep]))) + 1e-3
         new = np.abs(r) <= SMOOTH_REJECT * max(sd, 0.15)
         if new.sum() < 8 or (new == keep).all():
             break
