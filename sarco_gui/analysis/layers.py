@@ -1750,12 +1750,14 @@ BONE_SEARCH_SLOPE = 1.5  # … and this many times its slope (rows per column) b
 
 
 def _median(v: np.ndarray) -> float:
-    """np.median of a short 1-D array, without its overhead (the same number)."""
+    """np.median of a short 1-D array, without its overhead (the same number): one partition
+    at the middle (the lower middle of an even count is the largest value below it; a
+    partition at two places costs several times one)."""
     n = v.size
+    p = np.partition(v, n // 2)
     if n % 2:
-        return float(np.partition(v, n // 2)[n // 2])
-    p = np.partition(v, (n // 2 - 1, n // 2))
-    return float((p[n // 2 - 1] + p[n // 2]) / 2)
+        return float(p[n // 2])
+    return float((p[: n // 2].max() + p[n // 2]) / 2)
 
 
 def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
