@@ -476,7 +476,7 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
     h, w = work.shape
     scores = np.array([c.score for c in found])
     top = float(scores.max())
-    grey = float(np.median(work)) + 1e-3
+    grey = _median(work.ravel()) + 1e-3
     cols = np.arange(w)[None, :]
     gap = max(3, int(0.04 * h))
     rows = np.stack([c.rows for c in found])
