@@ -396,8 +396,11 @@ def ridge_map(work: np.ndarray) -> np.ndarray:
     rows over a run as long as a Gaussian of 3× the scale (a box filter: its cost does not
     grow with the length)."""
     out = None
+    # (along the rows of its transpose: the same numbers; scipy's lines along the first axis
+    # are gathered with a stride, the filter ~1.8× slower, ridge_map ~15 %)
+    work_t = np.ascontiguousarray(work.T)
     for s in RIDGE_SIGMAS:
-        d2 = ndi.gaussian_filter1d(work, s, axis=0, order=2, truncate=3.0)
+        d2 = ndi.gaussian_filter1d(work_t, s, axis=1, order=2, truncate=3.0).T
         box = int(round(3 * s * math.sqrt(12))) | 1
         r = np.maximum(-ndi.uniform_filter1d(d2, box, axis=1, mode="nearest"), 0) * s * s
         out = r if out is None else np.maximum(out, r)
