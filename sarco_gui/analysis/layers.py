@@ -437,14 +437,22 @@ def _follow(R: np.ndarray, y0: float, slope: float, centre: np.ndarray | None = 
     x = np.arange(w) - (w - 1) / 2
     if centre is None:
         centre = y0 + slope * x
+    rows, ev = _follow_all(R, centre[None, :])
+    return rows[0], ev[0]
+
+
+def _follow_all(R: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_follow` about each row of ``centres`` (curves, rows per working column) at
+    once: (curves, columns) rows and evidence."""
+    h, w = R.shape
     offs = np.arange(-FOLLOW_BAND, FOLLOW_BAND + 1)
-    rows = np.rint(centre[:, None] + offs[None, :]).astype(np.intp)
+    rows = np.rint(centres[:, :, None] + offs).astype(np.intp)
     ok = (rows >= 0) & (rows < h)
     vals = np.where(ok, R[np.clip(rows, 0, h - 1), np.arange(w)[:, None]], -1.0)
-    vals = ndi.uniform_filter1d(vals, 5, axis=0)
-    best = vals.argmax(1)
-    i = np.arange(w)
-    return rows[i, best].astype(np.float64), vals[i, best]
+    vals = ndi.uniform_filter1d(vals, 5, axis=1)
+    best = vals.argmax(2)[:, :, None]
+    return (np.take_along_axis(rows, best, 2)[:, :, 0].astype(np.float64),
+            np.take_along_axis(vals, best, 2)[:, :, 0])
 
 
 def candidates(img: np.ndarray, box) -> Candidates:
@@ -460,8 +468,12 @@ def candidates(img: np.ndarray, box) -> Candidates:
     peaks = peak_local_max(P, min_distance=1, threshold_rel=0.1, num_peaks=N_CANDIDATES,
                            exclude_border=False)
     found: list[Candidate] = []
-    for r, k in sorted(peaks.tolist(), key=lambda rk: -P[rk[0], rk[1]]):
-        rows, ev = _follow(R, 2.0 * r + 0.5, float(slopes[k]))
+    order = sorted(peaks.tolist(), key=lambda rk: -P[rk[0], rk[1]])
+    # each followed about its straight line (_follow), all at once
+    x = np.arange(w) - (w - 1) / 2
+    followed = _follow_all(R, np.array([2.0 * r + 0.5 + float(slopes[k]) * x
+                                        for r, k in order]).reshape(len(order), w))
+    for (r, k), rows, ev in zip(order, *followed, strict=True):
         c = Candidate(rows, ev, float(P[r, k]), float(SLOPES_DEG[k]), _median(rows))
         if any(abs(c.mid - o.mid) < MERGE_FRACTION * h for o in found):
             continue  # the same band found again at a neighbouring slope: keep the stronger
