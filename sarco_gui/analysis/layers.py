@@ -1158,58 +1158,63 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     cols, rows, prof, k, n, peak = bp.cols, bp.rows, bp.prof, bp.k, bp.n, bp.peak
     env, mid, search = bp.other, bp.mid, bp.search
     ref[cols] = rows[n, k] + _parabola(env, n, k) - _step_pull(env, n, k, pulse_sigma)
-    for side, out in ((+1, bot), (-1, top)):
-        idx = k[:, None] + side * np.arange(0, reach + 1)[None, :]
-        inside = (idx >= 0) & (idx < prof.shape[1])
-        ci = (n[:, None], np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
-        beyond = np.where(inside, prof[ci], np.nan)
-        finite = np.isfinite(beyond)
-        floor = np.min(np.where(finite, beyond, np.inf), axis=1)
-        level = floor + FALL_LEVEL * (peak - floor)
-        below = finite & (beyond <= level[:, None])
-        fell = below.any(axis=1) & np.isfinite(floor) & (peak - floor > 1.0)
-        f = np.argmax(below, axis=1)  # the first step at or below the level
-        # the last local maximum before the fall (index 0, the crest, is one)
-        j = np.arange(reach + 1)[None, :]
-        ev = np.where(inside, env[ci], np.nan)
-        evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
-        is_max = finite & (j < f[:, None])
-        is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
-        is_max[:, :-1] &= ev[:, :-1] >= evm[:, 1:]
-        is_max[:, 0] = True
-        last = reach - np.argmax(is_max[:, ::-1], axis=1)
-        kk = k + side * last
-        # an edge on the crest itself (a single echo: an interface) is corrected for the pull
-        # of the brighter tissue beside it; a band's outer echo has the band on one side,
-        # whose own grey is not a step of the pulse's width (corrected, it overshoots)
-        pos = rows[n, kk] + _parabola(env, n, kk) - np.where(
-            last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
-        if step_gap is not None:
-            # no echo at the band's end (a boundary tilted past its specular angle: a step of
-            # the scattering only): the edge is where the step is — where the intensity falls
-            # halfway from the band's level (the median envelope between its last echo and
-            # the grey's fall: not the echo) to the tissue's beyond (the median from the fall
-            # on). On the log-compressed grey the halfway level is the amplitudes' geometric
-            # mean, reached farther out the more the step is blurred (a tilted band's, by the
-            # beam's width × its slope)
-            m = np.flatnonzero(fell & (f > 0) & (f - last > step_gap))
-            if m.size:
-                lm, fm, jm, em = last[m], f[m], j, ev[m]
-                band = (jm >= lm[:, None]) & (jm < fm[:, None])
-                tis = (jm >= fm[:, None]) & finite[m]
-                lv_in, lv_out = _row_median(em, band), _row_median(em, tis)
-                lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
-                under = (jm > lm[:, None]) & (em <= lv[:, None]) & (jm <= fm[:, None])
-                g = np.where(under.any(axis=1), np.argmax(under, axis=1), fm)
-                nm = np.arange(m.size)
-                a_ = em[nm, np.maximum(g - 1, 0)]
-                b_ = em[nm, g]
-                t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
-                t = np.where(np.isfinite(t), t, 0.0)
-                cross = rows[m, k[m] + side * np.maximum(g - 1, 0)] + side * t
-                use = np.isfinite(lv)
-                pos[m[use]] = cross[use]
-        out[cols[fell]] = pos[fell]
+    # both sides at once: the first N rows are the profiles from the crest down (side +1),
+    # the other N from it up (−1)
+    N = n.size
+    side = np.repeat(np.array([1, -1]), N)
+    n, k, peak = np.concatenate([n, n]), np.concatenate([k, k]), np.concatenate([peak, peak])
+    idx = k[:, None] + side[:, None] * np.arange(0, reach + 1)[None, :]
+    inside = (idx >= 0) & (idx < prof.shape[1])
+    ci = (n[:, None], np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
+    beyond = np.where(inside, prof[ci], np.nan)
+    finite = np.isfinite(beyond)
+    floor = np.min(np.where(finite, beyond, np.inf), axis=1)
+    level = floor + FALL_LEVEL * (peak - floor)
+    below = finite & (beyond <= level[:, None])
+    fell = below.any(axis=1) & np.isfinite(floor) & (peak - floor > 1.0)
+    f = np.argmax(below, axis=1)  # the first step at or below the level
+    # the last local maximum before the fall (index 0, the crest, is one)
+    j = np.arange(reach + 1)[None, :]
+    ev = np.where(inside, env[ci], np.nan)
+    evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
+    is_max = finite & (j < f[:, None])
+    is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
+    is_max[:, :-1] &= ev[:, :-1] >= evm[:, 1:]
+    is_max[:, 0] = True
+    last = reach - np.argmax(is_max[:, ::-1], axis=1)
+    kk = k + side * last
+    # an edge on the crest itself (a single echo: an interface) is corrected for the pull
+    # of the brighter tissue beside it; a band's outer echo has the band on one side,
+    # whose own grey is not a step of the pulse's width (corrected, it overshoots)
+    pos = rows[n, kk] + _parabola(env, n, kk) - np.where(
+        last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
+    if step_gap is not None:
+        # no echo at the band's end (a boundary tilted past its specular angle: a step of
+        # the scattering only): the edge is where the step is — where the intensity falls
+        # halfway from the band's level (the median envelope between its last echo and
+        # the grey's fall: not the echo) to the tissue's beyond (the median from the fall
+        # on). On the log-compressed grey the halfway level is the amplitudes' geometric
+        # mean, reached farther out the more the step is blurred (a tilted band's, by the
+        # beam's width × its slope)
+        m = np.flatnonzero(fell & (f > 0) & (f - last > step_gap))
+        if m.size:
+            lm, fm, jm, em = last[m], f[m], j, ev[m]
+            band = (jm >= lm[:, None]) & (jm < fm[:, None])
+            tis = (jm >= fm[:, None]) & finite[m]
+            lv_in, lv_out = _row_median(em, band), _row_median(em, tis)
+            lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
+            under = (jm > lm[:, None]) & (em <= lv[:, None]) & (jm <= fm[:, None])
+            g = np.where(under.any(axis=1), np.argmax(under, axis=1), fm)
+            nm = np.arange(m.size)
+            a_ = em[nm, np.maximum(g - 1, 0)]
+            b_ = em[nm, g]
+            t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
+            t = np.where(np.isfinite(t), t, 0.0)
+            cross = rows[n[m], k[m] + side[m] * np.maximum(g - 1, 0)] + side[m] * t
+            use = np.isfinite(lv)
+            pos[m[use]] = cross[use]
+    bot[cols[fell[:N]]], top[cols[fell[N:]]] = pos[:N][fell[:N]], pos[N:][fell[N:]]
+    n, k = n[:N], k[:N]  # (the columns' own again)
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
     # at the crest ECHO_RATIO × the median beyond the band), the longest such run of columns
     # (gaps of a few columns bridged); beyond it the track follows speckle
