@@ -1038,11 +1038,11 @@ def _band_profiles(S, crest, scale, reach, other=None) -> _BandProfiles | None:
     offs = np.arange(-reach - search, reach + search + 1)
     rows = np.rint(crest[cols]).astype(np.intp)[:, None] + offs[None, :]
     valid = (rows >= 0) & (rows < H)
-    at = (np.clip(rows, 0, H - 1), cols[:, None])
+    at = (np.minimum(np.maximum(rows, 0), H - 1), cols[:, None])  # (np.clip: 2× the cost)
     prof = np.where(valid, S[at], np.nan)
     mid = reach + search
     win = prof[:, mid - search: mid + search + 1]
-    k = np.nanargmax(np.where(np.isfinite(win), win, -np.inf), axis=1) + mid - search
+    k = np.argmax(np.where(np.isfinite(win), win, -np.inf), axis=1) + mid - search
     n = np.arange(cols.size)
     return _BandProfiles(cols, rows, prof, None if other is None else
                          np.where(valid, other[at], np.nan), k, n, prof[n, k], mid, search)
@@ -1325,15 +1325,15 @@ def _step_pull(env: np.ndarray, n: np.ndarray, k: np.ndarray, sigma: float | Non
         return np.zeros(k.shape)
     d = max(2, int(round(3 * sigma)))
     last = env.shape[1] - 1
-    before = env[n, np.clip(k - d, 0, last)]
-    after = env[n, np.clip(k + d, 0, last)]
+    before = env[n, np.minimum(np.maximum(k - d, 0), last)]  # (np.clip: 2× the cost)
+    after = env[n, np.minimum(np.maximum(k + d, 0), last)]
     peak = env[n, k]
     amp = peak - 0.5 * (before + after)
     ok = np.isfinite(before) & np.isfinite(after) & (amp > 1e-9) & (k - d >= 0) & \
         (k + d <= last)
     pull = np.where(ok, (after - before) * sigma / (np.where(ok, amp, 1.0) *
                                                     math.sqrt(2 * math.pi)), 0.0)
-    return np.clip(pull, -sigma, sigma)
+    return np.minimum(np.maximum(pull, -sigma), sigma)
 
 
 def _parabola(prof: np.ndarray, n: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -1345,7 +1345,8 @@ def _parabola(prof: np.ndarray, n: np.ndarray, k: np.ndarray) -> np.ndarray:
     dn = prof[n, np.minimum(k + 1, last)]
     den = up - 2 * c + dn
     ok = np.isfinite(den) & (den < -1e-9) & (k > 0) & (k < last)
-    return np.where(ok, np.clip(0.5 * (up - dn) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)
+    return np.where(ok, np.minimum(np.maximum(0.5 * (up - dn) / np.where(ok, den, -1.0), -0.5),
+                                   0.5), 0.0)
 
 
 SMOOTH_REJECT = 3.0  # robust SDs: an edge this far from the line's smooth course is an outlier
