@@ -326,6 +326,20 @@ def _hysteresis_run(fraction: np.ndarray) -> tuple[int, int]:
     return int(inside[0]), int(inside[-1] + 1)
 
 
+def _closing(b: np.ndarray, size: int) -> np.ndarray:
+    """``ndi.binary_closing(b, np.ones(size, bool))`` of a 1-D bool array (``size`` odd; as
+    scipy's, beyond the ends is False: a True within size // 2 of an end is cleared), by
+    running counts: the same array, at half the cost of scipy's morphology on a few hundred
+    values."""
+    h = size // 2
+    i = np.arange(b.size)
+    lo, hi = np.maximum(i - h, 0), np.minimum(i + h + 1, b.size)
+    c = np.concatenate([[0], np.cumsum(b, dtype=np.intp)])
+    dilated = c[hi] > c[lo]  # a True within h
+    c = np.concatenate([[0], np.cumsum(dilated, dtype=np.intp)])
+    return c[hi] - c[lo] == size  # all True within h, none of it beyond an end
+
+
 def _longest_run_where(b: np.ndarray) -> tuple[int, int]:
     """[start, stop) of the longest run of True in ``b`` ((0, 0) when there is none)."""
     d = np.diff(np.concatenate([[0], b.astype(np.int8), [0]]))
@@ -931,7 +945,7 @@ def _shadowed(cands: Candidates, c: Candidate, reach: float) -> np.ndarray | Non
     above = np.median(work[np.clip(rr[None, :] - offs, 0, h - 1), cols[None, :]], axis=0)
     below = np.median(work[np.clip(rr[None, :] + offs, 0, h - 1), cols[None, :]], axis=0)
     dark = (below < SHADOW_RATIO * above) & (rr + reach + 3 < h) & (rr - reach - 3 >= 0)
-    dark = ndi.binary_closing(np.pad(dark, 2), np.ones(3, bool))[2:-2]
+    dark = _closing(np.pad(dark, 2), 3)[2:-2]
     a, b = _longest_run_where(dark)
     if (b - a) * SHADOW_STRIDE < SHADOW_WIDTH * w:
         return None
@@ -1227,7 +1241,7 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     tissue = hi_side if below_only else np.fmax(lo_side, hi_side)
     stands = np.zeros(W, bool)
     stands[cols] = env[n, k] >= ECHO_RATIO * tissue
-    stands = ndi.binary_closing(stands, np.ones(2 * int(round(EDGE_LATERAL * 2)) + 1, bool))
+    stands = _closing(stands, 2 * int(round(EDGE_LATERAL * 2)) + 1)
     a, b = _longest_run_where(stands)
     keep = np.zeros(W, bool)
     keep[a:b] = True
@@ -1825,8 +1839,7 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
         good = (hi >= lo) & (G[k, cs] >= above + ratio) & (below < SHADOW_RATIO * above)
         out[cs[good]] = k[good]
     ok = np.isfinite(out)
-    ok = ndi.binary_closing(np.pad(ok, BONE_GAP + 1), np.ones(2 * BONE_GAP + 1, bool))[
-        BONE_GAP + 1: -BONE_GAP - 1] | ok
+    ok = _closing(np.pad(ok, BONE_GAP + 1), 2 * BONE_GAP + 1)[BONE_GAP + 1: -BONE_GAP - 1] | ok
     a, b = _longest_run_where(ok)
     keep = np.zeros(ok.shape, bool)
     keep[a:b] = True
