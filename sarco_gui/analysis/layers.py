@@ -892,9 +892,9 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
             for k in range(sup + 1, j):
                 if usable[k] and feats[k]["coverage"] > 0.5 and feats[k]["strength"] > 0.5:
                     kinds[k] = "intermediate aponeurosis"
-    for k, kind in enumerate(kinds):
-        if kind in ("skin", "superficial aponeurosis", "deep aponeurosis", "bone"):
-            _refollow(cands.ridge, lines[k])
+    _refollow(cands.ridge, [lines[k] for k, kind in enumerate(kinds)
+                            if kind in ("skin", "superficial aponeurosis", "deep aponeurosis",
+                                        "bone")])
     return list(zip(kinds, lines, probs, strict=True))
 
 
@@ -917,19 +917,25 @@ def _same_end(c: Candidate, d: Candidate, rows: float) -> bool:
                 or abs(float(c.rows[-1]) - float(d.rows[-1])) <= rows)
 
 
-def _refollow(R: np.ndarray, c: Candidate, passes: int = 2) -> None:
-    """Follow a boundary again around its own smooth course (a parabola through its track,
-    weighted by its evidence) instead of around a straight line: a strongly curved boundary
-    (a bone's cortex, an aponeurosis bending over a muscle's edge) leaves a straight band."""
-    w = c.rows.size
+def _refollow(R: np.ndarray, cs: list[Candidate], passes: int = 2) -> None:
+    """Follow each boundary of ``cs`` again around its own smooth course (a parabola through
+    its track, weighted by its evidence) instead of around a straight line: a strongly curved
+    boundary (a bone's cortex, an aponeurosis bending over a muscle's edge) leaves a straight
+    band. (Each on its own; all of a pass followed at once.)"""
+    w = R.shape[1]
     x = np.arange(w) - (w - 1) / 2
     for _ in range(passes):
-        seen = extent(c)
-        if seen.sum() < 8:
+        cs = [c for c in cs if extent(c).sum() >= 8]  # (fewer: no more passes for it)
+        if not cs:
             return
-        wts = np.where(seen, np.maximum(c.evidence, 0.0), 0.0) + 1e-9
-        coef = np.polyfit(x[seen], c.rows[seen], 2, w=np.sqrt(wts[seen]))
-        c.rows, c.evidence = _follow(R, 0.0, 0.0, centre=np.polyval(coef, x))
+        centres = []
+        for c in cs:
+            seen = extent(c)
+            wts = np.where(seen, np.maximum(c.evidence, 0.0), 0.0) + 1e-9
+            coef = np.polyfit(x[seen], c.rows[seen], 2, w=np.sqrt(wts[seen]))
+            centres.append(np.polyval(coef, x))
+        for c, rows, ev in zip(cs, *_follow_all(R, np.array(centres)), strict=True):
+            c.rows, c.evidence = rows, ev
 
 
 SCAN_SKIN_MM = 3.0  # the skin's echo lies within this of the probe face
