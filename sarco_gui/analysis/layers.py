@@ -1416,9 +1416,13 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
     seen = np.zeros(y.size, bool)
     seen[x] = True
     gaps = np.diff(x)
-    for a, g in zip(x[:-1], gaps, strict=True):
-        if 1 < g <= SMOOTH_KNOT_PX:
-            seen[a:a + g] = True
+    fill = (gaps > 1) & (gaps <= SMOOTH_KNOT_PX)
+    # each such gap's columns [x, next x): +1 at its start, −1 at its end, summed along (a
+    # Python loop over the columns took half of this function's time)
+    opened = np.zeros(y.size + 1, np.intp)
+    opened[x[:-1][fill]] += 1
+    opened[x[1:][fill]] -= 1
+    seen |= np.cumsum(opened[:-1]) > 0
     cols = np.flatnonzero(seen)
     out[cols] = fit(cols)
     return out
