@@ -1183,7 +1183,6 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         return ref, top, bot
     cols, rows, prof, k, n, peak = bp.cols, bp.rows, bp.prof, bp.k, bp.n, bp.peak
     env, mid, search = bp.other, bp.mid, bp.search
-    ref[cols] = rows[n, k] + _parabola(env, n, k) - _step_pull(env, n, k, pulse_sigma)
     # both sides at once: the first N rows are the profiles from the crest down (side +1),
     # the other N from it up (−1)
     N = n.size
@@ -1212,8 +1211,11 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     # an edge on the crest itself (a single echo: an interface) is corrected for the pull
     # of the brighter tissue beside it; a band's outer echo has the band on one side,
     # whose own grey is not a step of the pulse's width (corrected, it overshoots)
-    pos = rows[n, kk] + _parabola(env, n, kk) - np.where(
-        last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
+    # (the crest's own sub-pixel offset and pull in the same calls: their last N rows)
+    nk, kc = np.concatenate([n, n[:N]]), np.concatenate([kk, k[:N]])
+    par, pull = _parabola(env, nk, kc), _step_pull(env, nk, kc, pulse_sigma)
+    ref[cols] = rows[n[:N], k[:N]] + par[2 * N:] - pull[2 * N:]
+    pos = rows[n, kk] + par[:2 * N] - np.where(last == 0, pull[:2 * N], 0.0)
     if step_gap is not None:
         # no echo at the band's end (a boundary tilted past its specular angle: a step of
         # the scattering only): the edge is where the step is — where the intensity falls
