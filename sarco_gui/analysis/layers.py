@@ -530,14 +530,19 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
     width = np.where(prof[:, 12] > 0, (prof >= 0.5 * prof[:, 12:13]).sum(axis=1), 0)
     straight = np.std(np.diff(rows, axis=1), axis=1)
     ranked = np.sort(scores)[::-1]
+    # (per candidate, all at once: its first place among the scores, descending; how many
+    # before it score above half the top; the fraction of its columns that are strong)
+    rank = np.searchsorted(-ranked, -scores, side="left")
+    n_above = np.cumsum(scores > 0.5 * top) - (scores > 0.5 * top)
+    coverage = strong.mean(axis=1)
     for i, c in enumerate(found):
         c.features = {
             "strength": c.score / top,
-            "rank": float(np.flatnonzero(ranked == c.score)[0]),
+            "rank": float(rank[i]),
             "depth": c.mid / h,
             "index": float(i),
-            "n_above_strong": float((scores[:i] > 0.5 * top).sum()),
-            "coverage": float(strong[i].mean()),
+            "n_above_strong": float(n_above[i]),
+            "coverage": float(coverage[i]),
             "run": (lambda ab: ab[1] - ab[0])(_longest_run_where(strong[i])) / w,
             "slope": c.slope_deg / 24.0,
             "brightness": float(crest[i]) / grey,
