@@ -1929,8 +1929,9 @@ def _multiples(lines: list, shape) -> np.ndarray:
             if ok.sum() < 2:
                 continue
             r = 2.0 * (np.interp(cols, cols[ok], e[ok]) + 0.5) - 0.5  # depth (r + ½) doubled
+            at = np.rint(r).astype(np.intp)
             for d in range(-MULTIPLE_ROWS, MULTIPLE_ROWS + 1):
-                rr = np.rint(r).astype(np.intp) + d
+                rr = at + d
                 keep = (rr >= 0) & (rr < H)
                 mask[rr[keep], cols[keep]] = True
     return mask
