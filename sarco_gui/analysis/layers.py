@@ -1070,13 +1070,15 @@ def _band_profiles(S, crest, scale, reach, other=None) -> _BandProfiles | None:
     rows = np.rint(crest[cols]).astype(np.intp)[:, None] + offs[None, :]
     valid = (rows >= 0) & (rows < H)
     at = (np.minimum(np.maximum(rows, 0), H - 1), cols[:, None])  # (np.clip: 2× the cost)
-    prof = np.where(valid, S[at], np.nan)
+    inside = bool(valid.all())  # (then nothing to blank: the samples as they are)
+    prof = S[at] if inside else np.where(valid, S[at], np.nan)
     mid = reach + search
     win = prof[:, mid - search: mid + search + 1]
     k = np.argmax(np.where(np.isfinite(win), win, -np.inf), axis=1) + mid - search
     n = np.arange(cols.size)
     return _BandProfiles(cols, rows, prof, None if other is None else
-                         np.where(valid, other[at], np.nan), k, n, prof[n, k], mid, search)
+                         other[at] if inside else np.where(valid, other[at], np.nan), k, n,
+                         prof[n, k], mid, search)
 
 
 def _edges(S: np.ndarray, crest: np.ndarray, scale: float, rule: dict | None = None
