@@ -1197,8 +1197,9 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     n, k, peak = np.concatenate([n, n]), np.concatenate([k, k]), np.concatenate([peak, peak])
     idx = k[:, None] + side[:, None] * np.arange(0, reach + 1)[None, :]
     inside = (idx >= 0) & (idx < prof.shape[1])
-    ci = (n[:, None], np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
-    beyond = np.where(inside, prof[ci], np.nan)
+    everywhere = bool(inside.all())  # (as a rule: the profiles reach the search + the reach)
+    ci = (n[:, None], idx if everywhere else np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
+    beyond = prof[ci] if everywhere else np.where(inside, prof[ci], np.nan)
     finite = np.isfinite(beyond)
     floor = np.min(np.where(finite, beyond, np.inf), axis=1)
     level = floor + FALL_LEVEL * (peak - floor)
@@ -1207,7 +1208,7 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
     f = np.argmax(below, axis=1)  # the first step at or below the level
     # the last local maximum before the fall (index 0, the crest, is one)
     j = np.arange(reach + 1)[None, :]
-    ev = np.where(inside, env[ci], np.nan)
+    ev = env[ci] if everywhere else np.where(inside, env[ci], np.nan)
     evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
     is_max = finite & (j < f[:, None])
     is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
