@@ -1258,9 +1258,12 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         return ref, top, bot
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a column whose side is off the image
-        lo_side = np.nanmean(env[:, :mid - search], axis=1)
-        hi_side = np.nanmean(env[:, mid + search + 1:], axis=1)
-    tissue = hi_side if below_only else np.fmax(lo_side, hi_side)
+        if below_only:
+            tissue = np.nanmean(env[:, mid + search + 1:], axis=1)
+        else:  # (both sides' means in one call: as many samples each)
+            lo_side, hi_side = np.nanmean(np.stack([env[:, :mid - search],
+                                                    env[:, mid + search + 1:]]), axis=2)
+            tissue = np.fmax(lo_side, hi_side)
     stands = np.zeros(W, bool)
     stands[cols] = env[n, k] >= ECHO_RATIO * tissue
     stands = _closing(stands, 2 * int(round(EDGE_LATERAL * 2)) + 1)
