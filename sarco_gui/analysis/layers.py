@@ -1841,7 +1841,7 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
         lo, hi = max(r0 + far + 3, lo), min(r1 - 1 - near - 3, hi)
         if hi < lo:
             return None
-        k = lo + int(np.argmax(G[lo:hi + 1, c]))
+        k = lo + int(G[lo:hi + 1, c].argmax())
         above = _median(G[k - 3 - far: k - 2, c])
         reach = min(far, r1 - 1 - (k + 3))
         below = _median(G[k + 3: k + 4 + reach, c])
@@ -1978,12 +1978,13 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
             return None
         col = S[lo:hi + 1, c]
         tries = [col]
-        if avoid is not None and avoid[lo:hi + 1, c].any():  # first away from the multiples
-            tries.insert(0, np.where(avoid[lo:hi + 1, c], -np.inf, col))
+        near = avoid[lo:hi + 1, c] if avoid is not None else None
+        if near is not None and near.any():  # first away from the multiples
+            tries.insert(0, np.where(near, -np.inf, col))
         for v in tries:
             if not np.isfinite(v).any():
                 continue
-            k = lo + int(np.argmax(v))
+            k = lo + int(v.argmax())
             above = mean(c, k - reach, k - side)
             below = mean(c, k + side + 1, k + reach + 1)
             if E[k, c] >= ECHO_RATIO * max(above, below):
