@@ -1814,10 +1814,14 @@ BONE_SEARCH_SLOPE = 1.5  # … and this many times its slope (rows per column) b
 
 
 def _median(v: np.ndarray) -> float:
-    """np.median of a short 1-D array, without its overhead (the same number): one partition
-    at the middle (the lower middle of an even count is the largest value below it; a
-    partition at two places costs several times one)."""
+    """np.median of a short 1-D array, without its overhead (the same number): up to a
+    thousand values sorted (cheaper than a partition there), more partitioned once at the
+    middle (the lower middle of an even count is the largest value below it; a partition at
+    two places costs several times one)."""
     n = v.size
+    if n <= 1024:
+        p = np.sort(v)
+        return float(p[n // 2]) if n % 2 else float((p[n // 2 - 1] + p[n // 2]) / 2)
     p = np.partition(v, n // 2)
     if n % 2:
         return float(p[n // 2])
