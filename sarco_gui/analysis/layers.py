@@ -516,11 +516,11 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
     gap = max(3, int(0.04 * h))
     rows = np.stack([c.rows for c in found])
     rr = np.clip(np.rint(rows).astype(np.intp), 0, h - 1)
-    crest = np.median(work[rr, cols], axis=1)
-    above = np.median(work[np.clip(rr - gap, 0, h - 1), cols], axis=1)
-    below = np.median(work[np.clip(rr + gap, 0, h - 1), cols], axis=1)
+    crest = _median_rows(work[rr, cols])
+    above = _median_rows(work[np.clip(rr - gap, 0, h - 1), cols])
+    below = _median_rows(work[np.clip(rr + gap, 0, h - 1), cols])
     ev = np.stack([c.evidence for c in found])
-    strong = ev > 0.3 * np.maximum(np.median(ev, axis=1), 1e-6)[:, None]
+    strong = ev > 0.3 * np.maximum(_median_rows(ev), 1e-6)[:, None]
     band = np.arange(gap, 3 * gap)[None, :, None]
     sd_above = work[np.clip(rr[:, None, :] - band, 0, h - 1), cols[None]].std(axis=(1, 2))
     sd_below = work[np.clip(rr[:, None, :] + band, 0, h - 1), cols[None]].std(axis=(1, 2))
@@ -959,8 +959,8 @@ def _shadowed(cands: Candidates, c: Candidate, reach: float) -> np.ndarray | Non
     cols = np.arange(0, w, SHADOW_STRIDE)
     rr = np.rint(c.rows[cols]).astype(np.intp)
     offs = np.arange(3, reach + 3)[:, None]
-    above = np.median(work[np.clip(rr[None, :] - offs, 0, h - 1), cols[None, :]], axis=0)
-    below = np.median(work[np.clip(rr[None, :] + offs, 0, h - 1), cols[None, :]], axis=0)
+    above = _median_rows(work[np.clip(rr[None, :] - offs, 0, h - 1), cols[None, :]].T)
+    below = _median_rows(work[np.clip(rr[None, :] + offs, 0, h - 1), cols[None, :]].T)
     dark = (below < SHADOW_RATIO * above) & (rr + reach + 3 < h) & (rr - reach - 3 >= 0)
     dark = _closing(np.pad(dark, 2), 3)[2:-2]
     a, b = _longest_run_where(dark)
@@ -1828,6 +1828,15 @@ def _median(v: np.ndarray) -> float:
     return float((p[: n // 2].max() + p[n // 2]) / 2)
 
 
+def _median_rows(a: np.ndarray) -> np.ndarray:
+    """np.median(a, axis=1) of a 2-D array with short rows, by one sort of them (half the
+    cost of np.median's partition there): the same numbers, NaN for a row with a NaN."""
+    v = np.sort(a, axis=1)
+    m = a.shape[1]
+    med = v[:, m // 2] if m % 2 else (v[:, m // 2 - 1] + v[:, m // 2]) / 2
+    return np.where(np.isnan(v[:, -1]), np.nan, med)
+
+
 def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
     """The bone's crest (rows) per column: the longest run of columns where the line found
     (``rows``) is a bone's echo — it echoes (ECHO_RATIO × the tissue above it, on the
@@ -1863,7 +1872,7 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
                        -np.inf)
         k = lo + np.argmax(val, axis=1)
         a_idx = k[:, None] - 3 - far + np.arange(far + 1)[None, :]
-        above = np.median(G[np.clip(a_idx, 0, G.shape[0] - 1), cs[:, None]], axis=1)
+        above = _median_rows(G[np.clip(a_idx, 0, G.shape[0] - 1), cs[:, None]])
         reach = np.minimum(far, r1 - 1 - (k + 3))
         b_off = np.arange(far + 1)[None, :]
         b_idx = k[:, None] + 3 + b_off
