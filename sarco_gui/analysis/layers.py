@@ -336,6 +336,20 @@ def _hysteresis_run(fraction: np.ndarray) -> tuple[int, int]:
     return int(inside[0]), int(inside[-1] + 1)
 
 
+def _closing(b: np.ndarray, size: int) -> np.ndarray:
+    """``ndi.binary_closing(b, np.ones(size, bool))`` of a 1-D bool array (``size`` odd; as
+    scipy's, beyond the ends is False: a True within size // 2 of an end is cleared), by
+    running counts: the same array, at half the cost of scipy's morphology on a few hundred
+    values."""
+    h = size // 2
+    i = np.arange(b.size)
+    lo, hi = np.maximum(i - h, 0), np.minimum(i + h + 1, b.size)
+    c = np.concatenate([[0], np.cumsum(b, dtype=np.intp)])
+    dilated = c[hi] > c[lo]  # a True within h
+    c = np.concatenate([[0], np.cumsum(dilated, dtype=np.intp)])
+    return c[hi] - c[lo] == size  # all True within h, none of it beyond an end
+
+
 def _longest_run_where(b: np.ndarray) -> tuple[int, int]:
     """[start, stop) of the longest run of True in ``b`` ((0, 0) when there is none)."""
     d = np.diff(np.concatenate([[0], b.astype(np.int8), [0]]))
@@ -406,8 +420,11 @@ def ridge_map(work: np.ndarray) -> np.ndarray:
     rows over a run as long as a Gaussian of 3× the scale (a box filter: its cost does not
     grow with the length)."""
     out = None
+    # (along the rows of its transpose: the same numbers; scipy's lines along the first axis
+    # are gathered with a stride, the filter ~1.8× slower, ridge_map ~15 %)
+    work_t = np.ascontiguousarray(work.T)
     for s in RIDGE_SIGMAS:
-        d2 = ndi.gaussian_filter1d(work, s, axis=0, order=2, truncate=3.0)
+        d2 = ndi.gaussian_filter1d(work_t, s, axis=1, order=2, truncate=3.0).T
         box = int(round(3 * s * math.sqrt(12))) | 1
         r = np.maximum(-ndi.uniform_filter1d(d2, box, axis=1, mode="nearest"), 0) * s * s
         out = r if out is None else np.maximum(out, r)
@@ -444,14 +461,22 @@ def _follow(R: np.ndarray, y0: float, slope: float, centre: np.ndarray | None = 
     x = np.arange(w) - (w - 1) / 2
     if centre is None:
         centre = y0 + slope * x
+    rows, ev = _follow_all(R, centre[None, :])
+    return rows[0], ev[0]
+
+
+def _follow_all(R: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_follow` about each row of ``centres`` (curves, rows per working column) at
+    once: (curves, columns) rows and evidence."""
+    h, w = R.shape
     offs = np.arange(-FOLLOW_BAND, FOLLOW_BAND + 1)
-    rows = np.rint(centre[:, None] + offs[None, :]).astype(np.intp)
+    rows = np.rint(centres[:, :, None] + offs).astype(np.intp)
     ok = (rows >= 0) & (rows < h)
     vals = np.where(ok, R[np.clip(rows, 0, h - 1), np.arange(w)[:, None]], -1.0)
-    vals = ndi.uniform_filter1d(vals, 5, axis=0)
-    best = vals.argmax(1)
-    i = np.arange(w)
-    return rows[i, best].astype(np.float64), vals[i, best]
+    vals = ndi.uniform_filter1d(vals, 5, axis=1)
+    best = vals.argmax(2)[:, :, None]
+    return (np.take_along_axis(rows, best, 2)[:, :, 0].astype(np.float64),
+            np.take_along_axis(vals, best, 2)[:, :, 0])
 
 
 def candidates(img: np.ndarray, box) -> Candidates:
@@ -462,14 +487,24 @@ def candidates(img: np.ndarray, box) -> Candidates:
     # the straight lines are searched at half the working resolution (a quarter of the
     # cost), then followed at the full one
     h, w = R.shape
-    half = R[: h // 2 * 2, : w // 2 * 2].reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
+    q = R[: h // 2 * 2, : w // 2 * 2]
+    if w >= 4:  # each 2 × 2 block's mean, summed as numpy's .mean(axis=(1, 3)) below sums it
+        # (each row's pair, then the two: the same numbers — checked on 300 shapes; with one
+        # block a row numpy sums in another order) at a tenth of its cost
+        half = ((q[0::2, 0::2] + q[0::2, 1::2]) + (q[1::2, 0::2] + q[1::2, 1::2])) / 4
+    else:
+        half = q.reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
     P = _projections(half)
     peaks = peak_local_max(P, min_distance=1, threshold_rel=0.1, num_peaks=N_CANDIDATES,
                            exclude_border=False)
     found: list[Candidate] = []
-    for r, k in sorted(peaks.tolist(), key=lambda rk: -P[rk[0], rk[1]]):
-        rows, ev = _follow(R, 2.0 * r + 0.5, float(slopes[k]))
-        c = Candidate(rows, ev, float(P[r, k]), float(SLOPES_DEG[k]), float(np.median(rows)))
+    order = sorted(peaks.tolist(), key=lambda rk: -P[rk[0], rk[1]])
+    # each followed about its straight line (_follow), all at once
+    x = np.arange(w) - (w - 1) / 2
+    followed = _follow_all(R, np.array([2.0 * r + 0.5 + float(slopes[k]) * x
+                                        for r, k in order]).reshape(len(order), w))
+    for (r, k), rows, ev in zip(order, *followed, strict=True):
+        c = Candidate(rows, ev, float(P[r, k]), float(SLOPES_DEG[k]), _median(rows))
         if any(abs(c.mid - o.mid) < MERGE_FRACTION * h for o in found):
             continue  # the same band found again at a neighbouring slope: keep the stronger
         found.append(c)
@@ -486,16 +521,16 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
     h, w = work.shape
     scores = np.array([c.score for c in found])
     top = float(scores.max())
-    grey = float(np.median(work)) + 1e-3
+    grey = _median(work.ravel()) + 1e-3
     cols = np.arange(w)[None, :]
     gap = max(3, int(0.04 * h))
     rows = np.stack([c.rows for c in found])
     rr = np.clip(np.rint(rows).astype(np.intp), 0, h - 1)
-    crest = np.median(work[rr, cols], axis=1)
-    above = np.median(work[np.clip(rr - gap, 0, h - 1), cols], axis=1)
-    below = np.median(work[np.clip(rr + gap, 0, h - 1), cols], axis=1)
+    crest = _median_rows(work[rr, cols])
+    above = _median_rows(work[np.clip(rr - gap, 0, h - 1), cols])
+    below = _median_rows(work[np.clip(rr + gap, 0, h - 1), cols])
     ev = np.stack([c.evidence for c in found])
-    strong = ev > 0.3 * np.maximum(np.median(ev, axis=1), 1e-6)[:, None]
+    strong = ev > 0.3 * np.maximum(_median_rows(ev), 1e-6)[:, None]
     band = np.arange(gap, 3 * gap)[None, :, None]
     sd_above = work[np.clip(rr[:, None, :] - band, 0, h - 1), cols[None]].std(axis=(1, 2))
     sd_below = work[np.clip(rr[:, None, :] + band, 0, h - 1), cols[None]].std(axis=(1, 2))
@@ -505,14 +540,19 @@ def _features(found: list[Candidate], work: np.ndarray, R: np.ndarray) -> None:
     width = np.where(prof[:, 12] > 0, (prof >= 0.5 * prof[:, 12:13]).sum(axis=1), 0)
     straight = np.std(np.diff(rows, axis=1), axis=1)
     ranked = np.sort(scores)[::-1]
+    # (per candidate, all at once: its first place among the scores, descending; how many
+    # before it score above half the top; the fraction of its columns that are strong)
+    rank = np.searchsorted(-ranked, -scores, side="left")
+    n_above = np.cumsum(scores > 0.5 * top) - (scores > 0.5 * top)
+    coverage = strong.mean(axis=1)
     for i, c in enumerate(found):
         c.features = {
             "strength": c.score / top,
-            "rank": float(np.flatnonzero(ranked == c.score)[0]),
+            "rank": float(rank[i]),
             "depth": c.mid / h,
             "index": float(i),
-            "n_above_strong": float((scores[:i] > 0.5 * top).sum()),
-            "coverage": float(strong[i].mean()),
+            "n_above_strong": float(n_above[i]),
+            "coverage": float(coverage[i]),
             "run": (lambda ab: ab[1] - ab[0])(_longest_run_where(strong[i])) / w,
             "slope": c.slope_deg / 24.0,
             "brightness": float(crest[i]) / grey,
@@ -889,9 +929,9 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
             for k in range(sup + 1, j):
                 if usable[k] and feats[k]["coverage"] > 0.5 and feats[k]["strength"] > 0.5:
                     kinds[k] = "intermediate aponeurosis"
-    for k, kind in enumerate(kinds):
-        if kind in ("skin", "superficial aponeurosis", "deep aponeurosis", "bone"):
-            _refollow(cands.ridge, lines[k])
+    _refollow(cands.ridge, [lines[k] for k, kind in enumerate(kinds)
+                            if kind in ("skin", "superficial aponeurosis", "deep aponeurosis",
+                                        "bone")])
     return list(zip(kinds, lines, probs, strict=True))
 
 
@@ -914,19 +954,25 @@ def _same_end(c: Candidate, d: Candidate, rows: float) -> bool:
                 or abs(float(c.rows[-1]) - float(d.rows[-1])) <= rows)
 
 
-def _refollow(R: np.ndarray, c: Candidate, passes: int = 2) -> None:
-    """Follow a boundary again around its own smooth course (a parabola through its track,
-    weighted by its evidence) instead of around a straight line: a strongly curved boundary
-    (a bone's cortex, an aponeurosis bending over a muscle's edge) leaves a straight band."""
-    w = c.rows.size
+def _refollow(R: np.ndarray, cs: list[Candidate], passes: int = 2) -> None:
+    """Follow each boundary of ``cs`` again around its own smooth course (a parabola through
+    its track, weighted by its evidence) instead of around a straight line: a strongly curved
+    boundary (a bone's cortex, an aponeurosis bending over a muscle's edge) leaves a straight
+    band. (Each on its own; all of a pass followed at once.)"""
+    w = R.shape[1]
     x = np.arange(w) - (w - 1) / 2
     for _ in range(passes):
-        seen = extent(c)
-        if seen.sum() < 8:
+        cs = [c for c in cs if extent(c).sum() >= 8]  # (fewer: no more passes for it)
+        if not cs:
             return
-        wts = np.where(seen, np.maximum(c.evidence, 0.0), 0.0) + 1e-9
-        coef = np.polyfit(x[seen], c.rows[seen], 2, w=np.sqrt(wts[seen]))
-        c.rows, c.evidence = _follow(R, 0.0, 0.0, centre=np.polyval(coef, x))
+        centres = []
+        for c in cs:
+            seen = extent(c)
+            wts = np.where(seen, np.maximum(c.evidence, 0.0), 0.0) + 1e-9
+            coef = np.polyfit(x[seen], c.rows[seen], 2, w=np.sqrt(wts[seen]))
+            centres.append(np.polyval(coef, x))
+        for c, rows, ev in zip(cs, *_follow_all(R, np.array(centres)), strict=True):
+            c.rows, c.evidence = rows, ev
 
 
 SCAN_SKIN_MM = 3.0  # the skin's echo lies within this of the probe face
@@ -945,10 +991,10 @@ def _shadowed(cands: Candidates, c: Candidate, reach: float) -> np.ndarray | Non
     cols = np.arange(0, w, SHADOW_STRIDE)
     rr = np.rint(c.rows[cols]).astype(np.intp)
     offs = np.arange(3, reach + 3)[:, None]
-    above = np.median(work[np.clip(rr[None, :] - offs, 0, h - 1), cols[None, :]], axis=0)
-    below = np.median(work[np.clip(rr[None, :] + offs, 0, h - 1), cols[None, :]], axis=0)
+    above = _median_rows(work[np.clip(rr[None, :] - offs, 0, h - 1), cols[None, :]].T)
+    below = _median_rows(work[np.clip(rr[None, :] + offs, 0, h - 1), cols[None, :]].T)
     dark = (below < SHADOW_RATIO * above) & (rr + reach + 3 < h) & (rr - reach - 3 >= 0)
-    dark = ndi.binary_closing(np.pad(dark, 2), np.ones(3, bool))[2:-2]
+    dark = _closing(np.pad(dark, 2), 3)[2:-2]
     a, b = _longest_run_where(dark)
     if (b - a) * SHADOW_STRIDE < SHADOW_WIDTH * w:
         return None
@@ -1000,7 +1046,7 @@ def extent(c: Candidate) -> np.ndarray:
 
 
 def _extent(ev: np.ndarray) -> np.ndarray:
-    seen = ev > TRIM_FRACTION * max(float(np.median(ev)), 1e-6)
+    seen = ev > TRIM_FRACTION * max(_median(ev), 1e-6)
     d = np.diff(np.concatenate([[0], seen.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
     out = np.zeros_like(seen)
@@ -1055,14 +1101,16 @@ def _band_profiles(S, crest, scale, reach, other=None) -> _BandProfiles | None:
     offs = np.arange(-reach - search, reach + search + 1)
     rows = np.rint(crest[cols]).astype(np.intp)[:, None] + offs[None, :]
     valid = (rows >= 0) & (rows < H)
-    at = (np.clip(rows, 0, H - 1), cols[:, None])
-    prof = np.where(valid, S[at], np.nan)
+    at = (np.minimum(np.maximum(rows, 0), H - 1), cols[:, None])  # (np.clip: 2× the cost)
+    inside = bool(valid.all())  # (then nothing to blank: the samples as they are)
+    prof = S[at] if inside else np.where(valid, S[at], np.nan)
     mid = reach + search
     win = prof[:, mid - search: mid + search + 1]
-    k = np.nanargmax(np.where(np.isfinite(win), win, -np.inf), axis=1) + mid - search
+    k = np.argmax(np.where(np.isfinite(win), win, -np.inf), axis=1) + mid - search
     n = np.arange(cols.size)
     return _BandProfiles(cols, rows, prof, None if other is None else
-                         np.where(valid, other[at], np.nan), k, n, prof[n, k], mid, search)
+                         other[at] if inside else np.where(valid, other[at], np.nan), k, n,
+                         prof[n, k], mid, search)
 
 
 def _edges(S: np.ndarray, crest: np.ndarray, scale: float, rule: dict | None = None
@@ -1311,61 +1359,69 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         return ref, top, bot
     cols, rows, prof, k, n, peak = bp.cols, bp.rows, bp.prof, bp.k, bp.n, bp.peak
     env, mid, search = bp.other, bp.mid, bp.search
-    ref[cols] = rows[n, k] + _parabola(env, n, k) - _step_pull(env, n, k, pulse_sigma)
-    for side, out in ((+1, bot), (-1, top)):
-        idx = k[:, None] + side * np.arange(0, reach + 1)[None, :]
-        inside = (idx >= 0) & (idx < prof.shape[1])
-        ci = (n[:, None], np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
-        beyond = np.where(inside, prof[ci], np.nan)
-        finite = np.isfinite(beyond)
-        floor = np.min(np.where(finite, beyond, np.inf), axis=1)
-        level = floor + FALL_LEVEL * (peak - floor)
-        below = finite & (beyond <= level[:, None])
-        fell = below.any(axis=1) & np.isfinite(floor) & (peak - floor > 1.0)
-        f = np.argmax(below, axis=1)  # the first step at or below the level
-        # the last local maximum before the fall (index 0, the crest, is one)
-        j = np.arange(reach + 1)[None, :]
-        ev = np.where(inside, env[ci], np.nan)
-        evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
-        is_max = finite & (j < f[:, None])
-        is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
-        is_max[:, :-1] &= ev[:, :-1] >= evm[:, 1:]
-        is_max[:, 0] = True
-        last = reach - np.argmax(is_max[:, ::-1], axis=1)
-        kk = k + side * last
-        # an edge on the crest itself (a single echo: an interface) is corrected for the pull
-        # of the brighter tissue beside it; a band's outer echo has the band on one side,
-        # whose own grey is not a step of the pulse's width (corrected, it overshoots)
-        pos = rows[n, kk] + _parabola(env, n, kk) - np.where(
-            last == 0, _step_pull(env, n, kk, pulse_sigma), 0.0)
-        if step_gap is not None:
-            # no echo at the band's end (a boundary tilted past its specular angle: a step of
-            # the scattering only): the edge is where the step is — where the intensity falls
-            # halfway from the band's level (the median envelope between its last echo and
-            # the grey's fall: not the echo) to the tissue's beyond (the median from the fall
-            # on). On the log-compressed grey the halfway level is the amplitudes' geometric
-            # mean, reached farther out the more the step is blurred (a tilted band's, by the
-            # beam's width × its slope)
-            # (``thick``: a line known to be a band, whose edge on its crest — no echo of its
-            # own between the crest and the fall — is the band's step too)
-            m = np.flatnonzero(fell & (f > 0) & ((f - last > step_gap) | (thick & (last == 0))))
-            if m.size:
-                lm, fm, jm, em = last[m], f[m], j, ev[m]
-                band = (jm >= lm[:, None]) & (jm < fm[:, None])
-                tis = (jm >= fm[:, None]) & finite[m]
-                lv_in, lv_out = _row_median(em, band), _row_median(em, tis)
-                lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
-                under = (jm > lm[:, None]) & (em <= lv[:, None]) & (jm <= fm[:, None])
-                g = np.where(under.any(axis=1), np.argmax(under, axis=1), fm)
-                nm = np.arange(m.size)
-                a_ = em[nm, np.maximum(g - 1, 0)]
-                b_ = em[nm, g]
-                t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
-                t = np.where(np.isfinite(t), t, 0.0)
-                cross = rows[m, k[m] + side * np.maximum(g - 1, 0)] + side * t
-                use = np.isfinite(lv)
-                pos[m[use]] = cross[use]
-        out[cols[fell]] = pos[fell]
+    # both sides at once: the first N rows are the profiles from the crest down (side +1),
+    # the other N from it up (−1)
+    N = n.size
+    side = np.repeat(np.array([1, -1]), N)
+    n, k, peak = np.concatenate([n, n]), np.concatenate([k, k]), np.concatenate([peak, peak])
+    idx = k[:, None] + side[:, None] * np.arange(0, reach + 1)[None, :]
+    inside = (idx >= 0) & (idx < prof.shape[1])
+    everywhere = bool(inside.all())  # (as a rule: the profiles reach the search + the reach)
+    ci = (n[:, None], idx if everywhere else np.minimum(np.maximum(idx, 0), prof.shape[1] - 1))
+    beyond = prof[ci] if everywhere else np.where(inside, prof[ci], np.nan)
+    finite = np.isfinite(beyond)
+    floor = np.min(np.where(finite, beyond, np.inf), axis=1)
+    level = floor + FALL_LEVEL * (peak - floor)
+    below = finite & (beyond <= level[:, None])
+    fell = below.any(axis=1) & np.isfinite(floor) & (peak - floor > 1.0)
+    f = np.argmax(below, axis=1)  # the first step at or below the level
+    # the last local maximum before the fall (index 0, the crest, is one)
+    j = np.arange(reach + 1)[None, :]
+    ev = env[ci] if everywhere else np.where(inside, env[ci], np.nan)
+    evm = np.where(np.isfinite(ev), ev, -np.inf)  # (a missing neighbour is no higher)
+    is_max = finite & (j < f[:, None])
+    is_max[:, 1:] &= ev[:, 1:] >= evm[:, :-1]
+    is_max[:, :-1] &= ev[:, :-1] >= evm[:, 1:]
+    is_max[:, 0] = True
+    last = reach - np.argmax(is_max[:, ::-1], axis=1)
+    kk = k + side * last
+    # an edge on the crest itself (a single echo: an interface) is corrected for the pull
+    # of the brighter tissue beside it; a band's outer echo has the band on one side,
+    # whose own grey is not a step of the pulse's width (corrected, it overshoots)
+    # (the crest's own sub-pixel offset and pull in the same calls: their last N rows)
+    nk, kc = np.concatenate([n, n[:N]]), np.concatenate([kk, k[:N]])
+    par, pull = _parabola(env, nk, kc), _step_pull(env, nk, kc, pulse_sigma)
+    ref[cols] = rows[n[:N], k[:N]] + par[2 * N:] - pull[2 * N:]
+    pos = rows[n, kk] + par[:2 * N] - np.where(last == 0, pull[:2 * N], 0.0)
+    if step_gap is not None:
+        # no echo at the band's end (a boundary tilted past its specular angle: a step of
+        # the scattering only): the edge is where the step is — where the intensity falls
+        # halfway from the band's level (the median envelope between its last echo and
+        # the grey's fall: not the echo) to the tissue's beyond (the median from the fall
+        # on). On the log-compressed grey the halfway level is the amplitudes' geometric
+        # mean, reached farther out the more the step is blurred (a tilted band's, by the
+        # beam's width × its slope)
+        # (``thick``: a line known to be a band, whose edge on its crest — no echo of its
+        # own between the crest and the fall — is the band's step too)
+        m = np.flatnonzero(fell & (f > 0) & ((f - last > step_gap) | (thick & (last == 0))))
+        if m.size:
+            lm, fm, jm, em = last[m], f[m], j, ev[m]
+            band = (jm >= lm[:, None]) & (jm < fm[:, None])
+            tis = (jm >= fm[:, None]) & finite[m]
+            lv_in, lv_out = _row_median(em, band), _row_median(em, tis)
+            lv = np.sqrt(0.5 * (lv_in ** 2 + lv_out ** 2))  # halfway in intensity
+            under = (jm > lm[:, None]) & (em <= lv[:, None]) & (jm <= fm[:, None])
+            g = np.where(under.any(axis=1), np.argmax(under, axis=1), fm)
+            nm = np.arange(m.size)
+            a_ = em[nm, np.maximum(g - 1, 0)]
+            b_ = em[nm, g]
+            t = np.clip((a_ - lv) / np.where(a_ - b_ > 1e-9, a_ - b_, 1.0), 0.0, 1.0)
+            t = np.where(np.isfinite(t), t, 0.0)
+            cross = rows[n[m], k[m] + side[m] * np.maximum(g - 1, 0)] + side[m] * t
+            use = np.isfinite(lv)
+            pos[m[use]] = cross[use]
+    bot[cols[fell[:N]]], top[cols[fell[N:]]] = pos[:N][fell[:N]], pos[N:][fell[N:]]
+    n, k = n[:N], k[:N]  # (the columns' own again)
     # where the line is seen: its echo stands out of the tissue on both sides (the envelope
     # at the crest ECHO_RATIO × the median beyond the band), the longest such run of columns
     # (gaps of a few columns bridged); beyond it the track follows speckle
@@ -1373,12 +1429,15 @@ def _echo_edges(S: np.ndarray, E: np.ndarray, crest: np.ndarray, scale: float, r
         return ref, top, bot
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a column whose side is off the image
-        lo_side = np.nanmean(env[:, :mid - search], axis=1)
-        hi_side = np.nanmean(env[:, mid + search + 1:], axis=1)
-    tissue = hi_side if below_only else np.fmax(lo_side, hi_side)
+        if below_only:
+            tissue = np.nanmean(env[:, mid + search + 1:], axis=1)
+        else:  # (both sides' means in one call: as many samples each)
+            lo_side, hi_side = np.nanmean(np.stack([env[:, :mid - search],
+                                                    env[:, mid + search + 1:]]), axis=2)
+            tissue = np.fmax(lo_side, hi_side)
     stands = np.zeros(W, bool)
     stands[cols] = env[n, k] >= ECHO_RATIO * tissue
-    stands = ndi.binary_closing(stands, np.ones(2 * int(round(EDGE_LATERAL * 2)) + 1, bool))
+    stands = _closing(stands, 2 * int(round(EDGE_LATERAL * 2)) + 1)
     a, b = _longest_run_where(stands)
     keep = np.zeros(W, bool)
     keep[a:b] = True
@@ -1476,15 +1535,15 @@ def _step_pull(env: np.ndarray, n: np.ndarray, k: np.ndarray, sigma: float | Non
         return np.zeros(k.shape)
     d = max(2, int(round(3 * sigma)))
     last = env.shape[1] - 1
-    before = env[n, np.clip(k - d, 0, last)]
-    after = env[n, np.clip(k + d, 0, last)]
+    before = env[n, np.minimum(np.maximum(k - d, 0), last)]  # (np.clip: 2× the cost)
+    after = env[n, np.minimum(np.maximum(k + d, 0), last)]
     peak = env[n, k]
     amp = peak - 0.5 * (before + after)
     ok = np.isfinite(before) & np.isfinite(after) & (amp > 1e-9) & (k - d >= 0) & \
         (k + d <= last)
     pull = np.where(ok, (after - before) * sigma / (np.where(ok, amp, 1.0) *
                                                     math.sqrt(2 * math.pi)), 0.0)
-    return np.clip(pull, -sigma, sigma)
+    return np.minimum(np.maximum(pull, -sigma), sigma)
 
 
 def _parabola(prof: np.ndarray, n: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -1496,7 +1555,8 @@ def _parabola(prof: np.ndarray, n: np.ndarray, k: np.ndarray) -> np.ndarray:
     dn = prof[n, np.minimum(k + 1, last)]
     den = up - 2 * c + dn
     ok = np.isfinite(den) & (den < -1e-9) & (k > 0) & (k < last)
-    return np.where(ok, np.clip(0.5 * (up - dn) / np.where(ok, den, -1.0), -0.5, 0.5), 0.0)
+    return np.where(ok, np.minimum(np.maximum(0.5 * (up - dn) / np.where(ok, den, -1.0), -0.5),
+                                   0.5), 0.0)
 
 
 SMOOTH_REJECT = 3.0  # robust SDs: an edge this far from the line's smooth course is an outlier
@@ -1528,7 +1588,7 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
             break
         fit = spl
         r = y[x] - spl(x)
-        sd = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-3
+        sd = 1.4826 * _median(np.abs(r[keep] - _median(r[keep]))) + 1e-3
         new = np.abs(r) <= SMOOTH_REJECT * max(sd, 0.15)
         if new.sum() < 8 or (new == keep).all():
             keep = new if new.sum() >= 8 else keep
@@ -1540,9 +1600,13 @@ def _smooth_along(y: np.ndarray) -> np.ndarray:
     seen = np.zeros(y.size, bool)
     seen[x] = True
     gaps = np.diff(x)
-    for a, g in zip(x[:-1], gaps, strict=True):
-        if 1 < g <= SMOOTH_KNOT_PX:
-            seen[a:a + g] = True
+    fill = (gaps > 1) & (gaps <= SMOOTH_KNOT_PX)
+    # each such gap's columns [x, next x): +1 at its start, −1 at its end, summed along (a
+    # Python loop over the columns took half of this function's time)
+    opened = np.zeros(y.size + 1, np.intp)
+    opened[x[:-1][fill]] += 1
+    opened[x[1:][fill]] -= 1
+    seen |= np.cumsum(opened[:-1]) > 0
     cols = np.flatnonzero(seen)
     out[cols] = fit(cols)
     return out
@@ -1572,7 +1636,7 @@ def _smooth_surface(y: np.ndarray, echo: np.ndarray | None) -> np.ndarray:
     for _ in range(3):
         coef = np.polyfit(u[keep], y[xe[keep]], SURFACE_DEGREE)
         r = y[xe] - np.polyval(coef, u)
-        sd = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))) + 1e-3
+        sd = 1.4826 * _median(np.abs(r[keep] - _median(r[keep]))) + 1e-3
         new = np.abs(r) <= SMOOTH_REJECT * max(sd, 0.15)
         if new.sum() < 8 or (new == keep).all():
             break
@@ -2030,12 +2094,27 @@ BONE_SEARCH_SLOPE = 1.5  # … and this many times its slope (rows per column) b
 
 
 def _median(v: np.ndarray) -> float:
-    """np.median of a short 1-D array, without its overhead (the same number)."""
+    """np.median of a short 1-D array, without its overhead (the same number): up to a
+    thousand values sorted (cheaper than a partition there), more partitioned once at the
+    middle (the lower middle of an even count is the largest value below it; a partition at
+    two places costs several times one)."""
     n = v.size
+    if n <= 1024:
+        p = np.sort(v)
+        return float(p[n // 2]) if n % 2 else float((p[n // 2 - 1] + p[n // 2]) / 2)
+    p = np.partition(v, n // 2)
     if n % 2:
-        return float(np.partition(v, n // 2)[n // 2])
-    p = np.partition(v, (n // 2 - 1, n // 2))
-    return float((p[n // 2 - 1] + p[n // 2]) / 2)
+        return float(p[n // 2])
+    return float((p[: n // 2].max() + p[n // 2]) / 2)
+
+
+def _median_rows(a: np.ndarray) -> np.ndarray:
+    """np.median(a, axis=1) of a 2-D array with short rows, by one sort of them (half the
+    cost of np.median's partition there): the same numbers, NaN for a row with a NaN."""
+    v = np.sort(a, axis=1)
+    m = a.shape[1]
+    med = v[:, m // 2] if m % 2 else (v[:, m // 2 - 1] + v[:, m // 2]) / 2
+    return np.where(np.isnan(v[:, -1]), np.nan, med)
 
 
 def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
@@ -2055,7 +2134,7 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
         lo, hi = max(r0 + far + 3, lo), min(r1 - 1 - near - 3, hi)
         if hi < lo:
             return None
-        k = lo + int(np.argmax(G[lo:hi + 1, c]))
+        k = lo + int(G[lo:hi + 1, c].argmax())
         above = _median(G[k - 3 - far: k - 2, c])
         reach = min(far, r1 - 1 - (k + 3))
         below = _median(G[k + 3: k + 4 + reach, c])
@@ -2073,18 +2152,16 @@ def _trace_bone(G: np.ndarray, rows: np.ndarray, box, spacing) -> np.ndarray:
                        -np.inf)
         k = lo + np.argmax(val, axis=1)
         a_idx = k[:, None] - 3 - far + np.arange(far + 1)[None, :]
-        above = np.median(G[np.clip(a_idx, 0, G.shape[0] - 1), cs[:, None]], axis=1)
+        above = _median_rows(G[np.clip(a_idx, 0, G.shape[0] - 1), cs[:, None]])
         reach = np.minimum(far, r1 - 1 - (k + 3))
         b_off = np.arange(far + 1)[None, :]
         b_idx = k[:, None] + 3 + b_off
-        below = np.nanmedian(np.where(b_off <= reach[:, None],
-                                      G[np.clip(b_idx, 0, G.shape[0] - 1), cs[:, None]],
-                                      np.nan), axis=1)
+        below = _row_median(G[np.clip(b_idx, 0, G.shape[0] - 1), cs[:, None]],
+                            b_off <= reach[:, None])
         good = (hi >= lo) & (G[k, cs] >= above + ratio) & (below < SHADOW_RATIO * above)
         out[cs[good]] = k[good]
     ok = np.isfinite(out)
-    ok = ndi.binary_closing(np.pad(ok, BONE_GAP + 1), np.ones(2 * BONE_GAP + 1, bool))[
-        BONE_GAP + 1: -BONE_GAP - 1] | ok
+    ok = _closing(np.pad(ok, BONE_GAP + 1), 2 * BONE_GAP + 1)[BONE_GAP + 1: -BONE_GAP - 1] | ok
     a, b = _longest_run_where(ok)
     keep = np.zeros(ok.shape, bool)
     keep[a:b] = True
@@ -2151,8 +2228,9 @@ def _multiples(lines: list, shape) -> np.ndarray:
             if ok.sum() < 2:
                 continue
             r = 2.0 * (np.interp(cols, cols[ok], e[ok]) + 0.5) - 0.5  # depth (r + ½) doubled
+            at = np.rint(r).astype(np.intp)
             for d in range(-MULTIPLE_ROWS, MULTIPLE_ROWS + 1):
-                rr = np.rint(r).astype(np.intp) + d
+                rr = at + d
                 keep = (rr >= 0) & (rr < H)
                 mask[rr[keep], cols[keep]] = True
     return mask
@@ -2176,7 +2254,13 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
         return out
     side = max(2, reach // 3)  # the band's half-width: the tissue is looked at beyond it
 
-    cum = np.concatenate([np.zeros((1, E.shape[1])), np.nancumsum(E, axis=0, dtype=np.float64)])
+    # E's running sums down the columns (NaN as 0), in float64: np.nancumsum(E, axis=0)'s
+    # numbers, added a row at a time (numpy accumulates along the first axis column by
+    # column, several times slower)
+    filled = np.where(np.isnan(E), 0.0, E)
+    cum = np.zeros((E.shape[0] + 1, E.shape[1]))
+    for i, row in enumerate(filled):
+        np.add(cum[i], row, out=cum[i + 1])
 
     def mean(c: int, a: int, b: int) -> float:  # of E[a:b, c] (inside the image's rows)
         return float((cum[b, c] - cum[a, c]) / (b - a))
@@ -2187,12 +2271,13 @@ def _trace_echo(S: np.ndarray, E: np.ndarray, crest: np.ndarray, box, reach: int
             return None
         col = S[lo:hi + 1, c]
         tries = [col]
-        if avoid is not None and avoid[lo:hi + 1, c].any():  # first away from the multiples
-            tries.insert(0, np.where(avoid[lo:hi + 1, c], -np.inf, col))
+        near = avoid[lo:hi + 1, c] if avoid is not None else None
+        if near is not None and near.any():  # first away from the multiples
+            tries.insert(0, np.where(near, -np.inf, col))
         for v in tries:
             if not np.isfinite(v).any():
                 continue
-            k = lo + int(np.argmax(v))
+            k = lo + int(v.argmax())
             above = mean(c, k - reach, k - side)
             below = mean(c, k + side + 1, k + reach + 1)
             if E[k, c] >= ECHO_RATIO * max(above, below):
