@@ -53,7 +53,9 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.5"  # 1.5 — images of any scanner: the aponeuroses' inner edges (the
+ALGORITHM = "layers 1.6"  # 1.6 — the scanner's own frames: a line crossing the first strong,
+# long line below the skin inside the frame is one of the fascia's fan (the strongest is it).
+# 1.5 — images of any scanner: the aponeuroses' inner edges (the
 # superficial one's lower, the deep one's upper) where a per-pixel classifier of the band's
 # grey profile, trained on the dev set's masks, predicts the band ends (learned_inner_edge;
 # the edge rule where it finds none). The scanner's own frames: a phantom block's surface where
@@ -905,10 +907,13 @@ def _classify_scan_frame(cands: Candidates, box, spacing, model, bone: bool = Tr
     # straight lines of other slopes through one end of the same band (a tilted or curved
     # fascia, found by the projections as a fan from where it is clearest): the strongest of
     # them is the band, the others cross it (the first, shallower, would be trimmed to where
-    # it lies on the band)
+    # it lies on the band); so are lines crossing it inside the frame (layers 1.6: at the
+    # thigh's sweep's end a line through the fascia at one end, rising toward the skin at the
+    # other, was the first strong one, and the fascia was then picked as the deep line)
     fan = [k for k in range(sup + 1, last) if usable[k]
            and lines[k].features["coverage"] >= 0.5
-           and _same_end(lines[sup], lines[k], FAN_ROWS)
+           and (_same_end(lines[sup], lines[k], FAN_ROWS)
+                or _crosses(lines[sup], lines[k], FAN_ROWS))
            and _clear_of_skin(lines[k], cands.scale, r0, spacing)]
     sup = max([sup, *fan], key=lambda k: lines[k].features["strength"])
     kinds[sup] = "superficial aponeurosis"
@@ -952,6 +957,14 @@ def _same_end(c: Candidate, d: Candidate, rows: float) -> bool:
     """``c`` and ``d`` meet at the first or the last working column (within ``rows``)."""
     return bool(abs(float(c.rows[0]) - float(d.rows[0])) <= rows
                 or abs(float(c.rows[-1]) - float(d.rows[-1])) <= rows)
+
+
+def _crosses(c: Candidate, d: Candidate, rows: float) -> bool:
+    """``d`` lies more than ``rows`` below ``c`` at one end of the frame and more than
+    ``rows`` above it at the other (two straight lines crossing inside the frame)."""
+    d0 = float(d.rows[0]) - float(c.rows[0])
+    d1 = float(d.rows[-1]) - float(c.rows[-1])
+    return bool((d0 > rows and d1 < -rows) or (d0 < -rows and d1 > rows))
 
 
 def _refollow(R: np.ndarray, cs: list[Candidate], passes: int = 2) -> None:

@@ -279,3 +279,21 @@ def test_deep_aponeurosis_edges_at_its_steps_where_it_is_one_hump():
             c = int(round(sl.p1_px[0]))
             t = truth[f"{site} bottom"][c] - truth[f"{site} top"][c]
             assert abs(_thickness(sl, spec) - t) <= TOL_MM, (s, site)
+
+
+def test_the_fascia_is_not_a_straight_line_crossing_it():
+    """layers 1.6: at the thigh's sweep's end (s = −45 mm) the first strong, long line below
+    the skin was a straight line of another slope crossing the fascia (through it at one end,
+    rising toward the skin at the other: not through the same end, so not taken for one of
+    the fascia's fan), and the fascia itself, stronger, was picked as the deep aponeurosis —
+    the VI measured from it, 11 mm thick. A line crossing the first one inside the frame is
+    now one of its fan too: the strongest of them is the fascia."""
+    (truth, spec, found), = _sites("thigh", (-45.0,))
+    sl = found["vastus intermedius"]
+    c = int(round(sl.p1_px[0]))
+    t = truth["vastus intermedius bottom"][c] - truth["vastus intermedius top"][c]
+    assert abs(_thickness(sl, spec) - t) <= TOL_MM
+    fat = found["subcutaneous fat"]
+    c = int(round(fat.p1_px[0]))
+    t = truth["subcutaneous fat bottom"][c] - truth["subcutaneous fat top"][c]
+    assert abs(_thickness(fat, spec) - t) <= TOL_MM
