@@ -53,7 +53,10 @@ from sarco_gui.errors import SarcoError
 __all__ = ["ALGORITHM", "OPERATOR", "Analysis", "ImageError", "LayerThickness", "Line",
            "SiteLine", "analyse", "fat_corrected_echo", "site_lines"]
 
-ALGORITHM = "layers 1.5"  # 1.5 — images of any scanner: the aponeuroses' inner edges (the
+ALGORITHM = "layers 1.6"  # 1.6 — images of any scanner: the deep classifier's texture
+# below a candidate (pair_texture) stops at the next candidate line below it instead of running
+# on through that band; the model retrained; the scanner's own frames unchanged. 1.5 — images
+# of any scanner: the aponeuroses' inner edges (the
 # superficial one's lower, the deep one's upper) where a per-pixel classifier of the band's
 # grey profile, trained on the dev set's masks, predicts the band ends (learned_inner_edge;
 # the edge rule where it finds none); the scanner's own frames unchanged. 1.4 — images of
@@ -636,16 +639,24 @@ def _band_mean(t: Texture, lo: np.ndarray, hi: np.ndarray, key: str) -> float:
 def pair_texture(t: Texture, i: int, j: int) -> list[float]:
     """The texture across line ``j`` as the deep aponeurosis of line ``i`` (TEXTURE_FEATURES):
     the orientation of the tissue between the two (the muscle: its fascicles) and of the
-    tissue below ``j`` (as deep as the muscle is thick, at most TEXTURE_REACH of the height),
-    their differences, and the grey level and grey SD below against between. An aponeurosis
+    tissue below ``j`` (as deep as the muscle is thick, at most TEXTURE_REACH of the height,
+    and, since layers 1.6, not past the next candidate line below ``j``: in each column it
+    stops TEXTURE_GAP above that line, though it is never less than two gaps deep), their
+    differences, and the grey level and grey SD below against between. An aponeurosis
     ends the muscle's fascicles (another muscle's, or none, below it); an intramuscular
-    septum runs inside one texture."""
+    septum runs inside one texture. The tissue "below" is the tissue just under the line:
+    under 1.5 it ran on through the next band (a septum just above a bright deep aponeurosis
+    read that band as its own tissue below — brighter, another texture — and was taken for
+    the deep aponeurosis, as on the dev set's img_00181)."""
     ri, rj = t.lines[i], t.lines[j]
     h = t.sums["grey"].shape[0] - 1
     gap = max(3, int(TEXTURE_GAP * h))
     reach = max(2 * gap, min(float(np.median(rj - ri)), TEXTURE_REACH * h))
+    below_end = rj + gap + reach
+    if j + 1 < len(t.lines):  # the candidates are in order of depth
+        below_end = np.minimum(below_end, np.maximum(t.lines[j + 1] - gap, rj + 3 * gap))
     v = {}
-    for where, lo, hi in (("m", ri + gap, rj - gap), ("b", rj + gap, rj + gap + reach)):
+    for where, lo, hi in (("m", ri + gap, rj - gap), ("b", rj + gap, below_end)):
         for key in ("cos2", "sin2", "grey", "grey2"):
             v[where + key] = _band_mean(t, lo, hi, key)
     sd_m = math.sqrt(max(v["mgrey2"] - v["mgrey"] ** 2, 0.0))

@@ -323,6 +323,27 @@ def test_the_texture_across_a_line_tells_an_aponeurosis_from_a_septum():
     assert len(layers.deep_features([{k: 0.5 for k in layers.FEATURES}] * 2, 0, 1, t)) == n
 
 
+def test_the_tissue_below_a_line_stops_at_the_next_line():
+    """layers 1.6: the tissue "below" a candidate deep aponeurosis is the tissue just under it,
+    not past the next line: a faint line at row 80 inside uniform tissue (a septum), a bright
+    band at row 100 (the deep aponeurosis) 20 rows under it. Under 1.5 the septum's tissue
+    below ran 30 rows deep, through the band, and read it as brighter tissue below (the
+    grey ratio about 1.2); the band's own numbers are unchanged (no line under it)."""
+    rng = np.random.default_rng(5)
+    img = 100.0 + rng.normal(0.0, 5.0, (200, 256))
+    img[98:103] = 250.0  # the bright band
+    t = _texture_of(img, [20, 80, 100])
+    names = layers.TEXTURE_FEATURES
+    septum = dict(zip(names, t.pair(0, 1), strict=True))
+    assert septum["grey_below"] == pytest.approx(1.0, abs=0.05)
+    # the band, deepest of the lines: as far below it as before (TEXTURE_REACH of the height)
+    band = dict(zip(names, t.pair(0, 2), strict=True))
+    last = _texture_of(img, [20, 100])
+    assert band == dict(zip(names, last.pair(0, 1), strict=True))
+    assert band["grey_below"] == pytest.approx(1.0, abs=0.05)
+    assert layers.ALGORITHM == "layers 1.6"
+
+
 def test_a_band_without_an_end_echo_ends_where_its_intensity_falls_halfway():
     """layers 1.4, the scanner's frames: a bright scattering band (amplitude 8 over the
     tissue's 1) from an interface echo at row 40 to a boundary at row 69.5 with no echo of its
