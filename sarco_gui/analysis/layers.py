@@ -721,9 +721,8 @@ def _ensemble(model: dict, X) -> np.ndarray:
     tree evaluated at once, each padded to a complete tree of the ensemble's depth."""
     X = np.atleast_2d(np.asarray(X, np.float64))
     feat, thr, leaves, depth = _complete_trees(model)
-    if len(X) and feat.size and int(feat.max()) >= X.shape[1]:
-        raise ValueError(f"the layer model's trees read feature {int(feat.max())} but only "
-                         f"{X.shape[1]} were given: a model and code of different versions")
+    if len(X):
+        _check_features(feat, X.shape[1])
     n_trees = feat.shape[0]
     k = np.zeros((len(X), n_trees), np.intp)  # heap index, per sample and tree
     t = np.arange(n_trees)[None, :]
@@ -742,9 +741,8 @@ def _ensemble_many(model: dict, X) -> np.ndarray:
     XT = np.ascontiguousarray(np.asarray(X, np.float64).T)
     feat, thr, leaves, depth = _complete_trees(model)
     n_trees, n_inner = feat.shape
-    if XT.shape[1] and int(feat.max()) >= XT.shape[0]:
-        raise ValueError(f"the layer model's trees read feature {int(feat.max())} but only "
-                         f"{XT.shape[0]} were given: a model and code of different versions")
+    if XT.shape[1]:
+        _check_features(feat, XT.shape[0])
     C = (XT[feat.ravel()] > thr.ravel()[:, None]).reshape(n_trees, n_inner, -1)
     k = np.zeros((n_trees, XT.shape[1]), np.intp)  # heap index, per tree and sample
     for level in range(depth):
@@ -755,6 +753,13 @@ def _ensemble_many(model: dict, X) -> np.ndarray:
     leaf = k - n_inner + (np.arange(n_trees) * 2 ** depth)[:, None]
     z = model["init"] + model["rate"] * leaves.ravel()[leaf].sum(axis=0)
     return 1.0 / (1.0 + np.exp(-z))
+
+
+def _check_features(feat: np.ndarray, n_features: int) -> None:
+    """A model whose trees read a feature the code does not give: one line, not an IndexError."""
+    if feat.size and int(feat.max()) >= n_features:
+        raise ValueError(f"the layer model's trees read feature {int(feat.max())} but only "
+                         f"{n_features} were given: a model and code of different versions")
 
 
 _TREE_CACHE: dict[int, tuple] = {}
