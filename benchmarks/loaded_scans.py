@@ -77,17 +77,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fast", type=int, default=10, help="scans at --speed 4 (default 10)")
     ap.add_argument("--real", type=int, default=3, help="scans at --speed 1 (default 3)")
     ap.add_argument("--hogs", type=int, default=None,
-                    help="busy processes beside the scans (default: one per core)")
+                    help="busy processes beside the scans (default: one per core; --quick: one,"
+                         " the test suite's other worker keeping the other core busy)")
     ap.add_argument("--quick", action="store_true",
-                    help="one scan at --speed 4 over θ −10…0° (CI's smoke run, .ci/run: a stage"
-                         " of its own after the suite, whose workers it would load)")
+                    help="one scan at --speed 4 over θ −10…0° (the test suite's smoke run)")
     Targets.add_arguments(ap)
     args = ap.parse_args(argv)
     target = Targets()
     root = Path(tempfile.mkdtemp(prefix="sarco-loaded-"))
     config = None
     if args.hogs is None:
-        args.hogs = os.cpu_count() or 2
+        args.hogs = 1 if args.quick else (os.cpu_count() or 2)
     if args.quick:  # a short sweep, the faithful pty link, a lighter depth mode, the scan
         # plane near the linear guide's home (1 s of travel there, not 7.5 s, as in the GUI tests)
         args.fast, args.real = 1, 0

@@ -83,7 +83,7 @@ def fast_twin(cfg):
 LONG_FILES = {
     "tests/engine/test_safety.py": 108, "tests/gui/test_scan_window.py": 64,
     "tests/test_benchmarks.py": 59, "tests/engine/test_scan.py": 58,
-    "tests/gui/test_scan_safety.py": 42,
+    "tests/gui/test_scan_safety.py": 42, "tests/test_loaded_scans.py": 34,
     "tests/engine/test_cli_scan.py": 34, "tests/engine/test_calibrate_force_axes.py": 31,
     "tests/store/test_panorama_thigh.py": 27, "tests/engine/test_steps.py": 26,
     "tests/gui/test_review.py": 23,

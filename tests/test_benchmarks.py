@@ -111,14 +111,3 @@ def test_sim_bench_quick_runs():
 def test_measure_speed_quick_analyses_every_frame():
     out = _bench("measure_speed.py", timeout=300)
     _assert_met(out, ["every frame analysed"], ["≥ 60 frames/s on one core"])
-
-
-def test_ci_runs_the_loaded_scans_smoke_run_as_a_stage_that_can_fail_it():
-    """benchmarks/loaded_scans.py --quick (the app's scan beside a busy process per core) is
-    .ci/run's second stage, not a suite test (its busy processes would load the suite's
-    workers); its load-independent targets decide, and a miss fails CI."""
-    ci = (ROOT / ".ci" / "run").read_text()
-    assert "benchmarks/loaded_scans.py --quick --check-accuracy" in ci
-    assert 'loaded=$?' in ci and '[ "$loaded" -eq 0 ] || exit 1' in ci
-    src = (ROOT / "benchmarks" / "loaded_scans.py").read_text()
-    assert "timing=False" in src  # its targets are counts: they gate --check-accuracy
